@@ -229,6 +229,38 @@ def integrate_span(
 
 
 @njit(cache=True)
+def integrate_corrected(
+    x: np.ndarray, k0: int, k1: int, t: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+    b_g: np.ndarray, b_a: np.ndarray,
+):  # fmt: skip
+    """Advance x (10,) in place over IMU samples k0+1..k1, each corrected by the biases
+    b_g, b_a; returns the time means of the corrected rates (omega_ib_b, f_ib_b) over
+    (t[k0], t[k1]] and the corrected gyro sample k1.
+
+    The filter's strapdown: it keeps the state only where it needs it (at covariance
+    epochs), so hours of 200 Hz data hold no (N, 10) array.
+    """
+    if k0 < 0 or k1 >= min(t.shape[0], gyro.shape[0], accel.shape[0]):
+        raise IndexError("integrate_corrected: rows k0..k1 outside t, gyro or accel")
+    w_sum = np.zeros(3)
+    f_sum = np.zeros(3)
+    omega = np.empty(3)
+    f = np.empty(3)
+    out = np.empty(N_STATE)
+    for k in range(k0 + 1, k1 + 1):
+        dt = t[k] - t[k - 1]
+        for i in range(3):
+            omega[i] = gyro[k, i] - b_g[i]
+            f[i] = accel[k, i] - b_a[i]
+            w_sum[i] += omega[i] * dt
+            f_sum[i] += f[i] * dt
+        _step_into(x, omega, f, dt, out)
+        x[:] = out
+    span = t[k1] - t[k0]
+    return w_sum / span, f_sum / span, omega.copy()
+
+
+@njit(cache=True)
 def integrate(x0: np.ndarray, t: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> np.ndarray:
     """States X (N, 10) at the IMU times t: X[0] = x0 at t[0], row k after IMU sample k."""
     n = t.shape[0]

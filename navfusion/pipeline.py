@@ -22,6 +22,7 @@ from navfusion.filter.forward import ForwardPass, Schedule
 from navfusion.filter.gating import Gate, StreamAccount
 from navfusion.filter.health import CovarianceMonitor, GapRestart, long_missing_runs
 from navfusion.filter.initialization import initialize
+from navfusion.filter.mission_fit import fit_to_mission
 from navfusion.filter.noise import ProcessModel
 from navfusion.filter.smoother import apply_corrections, rts_segments
 from navfusion.filter.states import vehicle_current
@@ -115,6 +116,7 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solut
         # no raw IMU: dead reckoning from DVL, attitude and depth (docs/dead-reckoning.md)
         return process_dvl_ahrs(mission, filter, smooth, rate_hz, progress)
     config = filter if isinstance(filter, FilterConfig) else load_filter(filter)
+    config = fit_to_mission(config, mission)
     layout = config.layout()
     t, gyro, accel, imu_missing = imu_arrays(mission)
     init = initialize(mission, config, t, accel)
@@ -151,16 +153,14 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solut
     rows = schedule.epoch_index[out_epochs]
     if smooth:
         dxs, var_s = rts_segments(
-            schedule.restarts, fwd.X, t, fwd.gyro_c, fwd.accel_c, schedule.epoch_index,
+            schedule.restarts, fwd.X_e, fwd.means, t, schedule.epoch_index,
             fwd.P_store, fwd.corrections, model.q, model.augmented, model.tau,
         )  # fmt: skip
         monitor.check_variances(var_s, t[schedule.epoch_index], "smoother")
-        x_out, nominal_out = apply_corrections(
-            fwd.X, schedule.epoch_index, out_epochs, fwd.nominal_store, dxs
-        )
+        x_out, nominal_out = apply_corrections(fwd.X_e, out_epochs, fwd.nominal_store, dxs)
         var_out = var_s[out_epochs]
     else:
-        x_out = fwd.X[rows]
+        x_out = fwd.X_e[out_epochs]
         nominal_out = fwd.nominal_store[out_epochs]
         var_out = fwd.variances[out_epochs]
 

@@ -10,7 +10,7 @@ from navfusion.filter.states import StateLayout
 from navfusion.ins import state_from
 from navfusion.rotation import quat_multiply, quat_normalize, quat_to_dcm, quat_to_rotvec
 
-TAU = np.array([3000.0, 2000.0, 600.0])
+TAU = np.array([3000.0, 2000.0, 600.0, np.inf])
 
 
 def _nav_rate(x, omega_ib_b, f_ib_b):
@@ -73,7 +73,7 @@ def test_system_matrix_matches_numerical_derivative(lat_deg, v_n):
     accel = np.array([0.3, -0.2, -9.7])
     b_est = np.array([1e-3, -2e-3, 5e-4, 1e-6, -2e-6, 3e-6])
     F = np.zeros((15, 15))
-    aug = np.array([-1, -1, -1])
+    aug = np.array([-1, -1, -1, -1, 0])
     system_matrix(F, x_est, accel, gyro, aug, TAU)
     scales = np.r_[
         np.full(3, 100.0), np.full(3, 0.01), np.full(3, 1e-4), np.full(3, 1e-3), np.full(3, 1e-5)
@@ -96,7 +96,7 @@ def test_system_matrix_matches_numerical_derivative(lat_deg, v_n):
 
 def test_system_matrix_augmented_states():
     layout = StateLayout.build(dvl_scale=True, dvl_misalignment=True, current=True)
-    aug = np.array([layout.dvl_scale, layout.dvl_misalignment, layout.current])
+    aug = layout.augmented
     F = np.zeros((layout.n, layout.n))
     x = state_from(0.5, 0.1, 0.0, np.zeros(3), 0.0, 0.0, 0.0)
     system_matrix(F, x, np.array([0, 0, -9.8]), np.zeros(3), aug, TAU)

@@ -6,21 +6,25 @@ from filterpy.common import van_loan_discretization
 
 from navfusion.filter.error_model import noise_density, system_matrix
 from navfusion.filter.eskf import (
+    compress_measurement,
     discretize,
+    discretize_blocks,
     inject,
     innovation_covariance,
     joseph_update,
     normalized_innovation_squared,
+    propagate_blocks,
+    transition_product,
 )
 from navfusion.filter.states import StateLayout
 from navfusion.ins import state_from
 from navfusion.rotation import quat_to_dcm
 
-TAU = np.array([3600.0, 3600.0, 900.0])
+TAU = np.array([3600.0, 3600.0, 900.0, np.inf])
 
 
 def _model(layout, v_n=(1.5, -0.5, 0.1)):
-    aug = np.array([layout.dvl_scale, layout.dvl_misalignment, layout.current])
+    aug = layout.augmented
     x = state_from(np.radians(-41.2), 2.56, -30.0, np.array(v_n), 0.05, -0.1, 0.8)
     F = np.zeros((layout.n, layout.n))
     system_matrix(F, x, np.array([0.2, 0.1, -9.8]), np.array([0.01, 0.0, 0.05]), aug, TAU)
@@ -94,3 +98,61 @@ def test_inject_applies_the_correction_form_errors():
     yaw = lambda C: np.arctan2(C[1, 0], C[0, 0])  # noqa: E731
     assert yaw(C_new) - yaw(C_old) == pytest.approx(0.01, rel=1e-6)
     np.testing.assert_allclose(nominal[9:], 1e-3)
+
+
+def _full_layout():
+    return StateLayout.build(dvl_scale=True, dvl_misalignment=True, current=True,
+                             depth_bias=True, n_layers=4, dvl_bias=True)  # fmt: skip
+
+
+@pytest.mark.parametrize("tau_layers", [np.inf, 5400.0])
+def test_blockwise_propagation_equals_dense_van_loan(tau_layers):
+    layout = _full_layout()
+    tau = np.r_[TAU[:3], tau_layers]
+    F, q = _model(layout)
+    F[:, :] = 0.0
+    x = state_from(np.radians(-41.2), 2.56, -30.0, np.array([1.5, -0.5, 0.1]), 0.05, -0.1, 0.8)
+    system_matrix(F, x, np.array([0.2, 0.1, -9.8]), np.array([0.01, 0.0, 0.05]), layout.augmented,
+                  tau)  # fmt: skip
+    assert not np.any(F[15:, :] - np.diag(np.diag(F))[15:, :])  # augmented: diagonal only
+    assert not np.any(F[:15, 15:])
+    layers = slice(layout.current_profile, layout.n)
+    q[layers] = 1e-5
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(layout.n, layout.n))
+    P = A @ A.T + np.eye(layout.n)
+    dt = 0.3
+    Phi, Qd = van_loan_discretization(F, np.diag(np.sqrt(q)), dt)
+    expected = Phi @ P @ Phi.T + Qd
+    Phi_c, Qd_c, d, qd = discretize_blocks(F, q, dt)
+    P_blocks = P.copy()
+    propagate_blocks(P_blocks, Phi_c, Qd_c, d, qd)
+    assert np.array_equal(P_blocks, P_blocks.T)
+    np.testing.assert_allclose(P_blocks, expected, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(transition_product(Phi_c, d, P), Phi @ P, rtol=1e-9, atol=1e-12)
+    if np.isfinite(tau_layers):
+        np.testing.assert_allclose(d[layers.start - 15 :], np.exp(-dt / tau_layers))
+
+
+def test_compressed_measurement_gives_the_same_update_and_nis():
+    rng = np.random.default_rng(5)
+    n, m = 30, 45
+    A = rng.normal(size=(n, n))
+    P = A @ A.T + np.eye(n)
+    H = np.zeros((m, n))
+    H[:, [3, 4, 5, 6, 7, 8, 20, 21, 22]] = rng.normal(size=(m, 9))  # 9 live columns
+    R = np.diag(rng.uniform(0.01, 0.05, m))
+    nu = rng.normal(size=m)
+    S, PHt = innovation_covariance(P, H, R)
+    nis = normalized_innovation_squared(nu, S)
+    P_full = P.copy()
+    dx = joseph_update(P_full, H, R, nu, S, PHt)
+    nu_c, H_c, R_c, residual = compress_measurement(nu, H, R)
+    assert len(nu_c) == 9
+    S_c, PHt_c = innovation_covariance(P, H_c, R_c)
+    assert normalized_innovation_squared(nu_c, S_c) + residual == pytest.approx(nis, rel=1e-9)
+    P_c = P.copy()
+    np.testing.assert_allclose(joseph_update(P_c, H_c, R_c, nu_c, S_c, PHt_c), dx, atol=1e-10)
+    np.testing.assert_allclose(P_c, P_full, atol=1e-10)
+    R[0, 1] = R[1, 0] = 1e-4  # correlated noise is left alone
+    assert len(compress_measurement(nu, H, R)[0]) == m

@@ -5,11 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy.stats import chi2
 
 from navfusion.aiding.base import Aid
 from navfusion.filter.gating import Gate
-from navfusion.filter.states import ProfileGrid, StateLayout, current_at
+from navfusion.filter.states import ProfileGrid, StateLayout, current_at, grid_args
 from navfusion.rotation import quat_to_dcm, skew
 
 SIGN = {"down": 1.0, "up": -1.0}
@@ -64,7 +65,8 @@ class AdcpAid(Aid):
         self.vel, self.offset = vel, sign * rng
         self.variance = sigma**2
         self.datum_height = datum_height
-        self.grid = grid
+        self.augmented = layout.augmented
+        self.grid_args = grid_args(grid)
         self.reacquire = (
             slice(layout.current_profile, layout.current_profile + 2 * layout.n_layers)
             if layout.current_profile >= 0
@@ -77,20 +79,35 @@ class AdcpAid(Aid):
 
     def compute(self, i, dt, x_nav, nominal, omega_ib_b):
         rows = self.rows[i]
-        m = rows.size
-        self.dof = 3 * m
-        C_nb = quat_to_dcm(x_nav[6:10]).T
-        v_n = x_nav[3:6]
-        depth = self.datum_height - x_nav[2] + x_nav[5] * dt + self.offset[rows]
-        c, J, dc_dd = current_at(self.layout, self.grid, nominal, depth)
+        self.dof = 3 * rows.size
+        nu, H = _water_track(self.vel[rows], self.offset[rows], x_nav, nominal, dt,
+                             self.datum_height, self.augmented, *self.grid_args)  # fmt: skip
+        return nu, H, np.eye(self.dof) * self.variance
+
+
+@njit(cache=True)
+def _water_track(vel_b, offset, x_nav, nominal, dt, datum_height, augmented, top, thickness):
+    """Innovations (3 m,) and Jacobian (3 m, n) of the AdcpAid model for m bins (compiled:
+    an ensemble of 60 bins every second for hours)."""
+    m = vel_b.shape[0]
+    n = nominal.shape[0]
+    C_nb = quat_to_dcm(x_nav[6:10]).T.copy()
+    v_n = x_nav[3:6].copy()
+    depth = datum_height - x_nav[2] + x_nav[5] * dt
+    nu = np.empty(3 * m)
+    H = np.zeros((3 * m, n))
+    J = np.zeros((3, n))
+    for k in range(m):
+        J[:, :] = 0.0
+        c, dc_dd = current_at(nominal, augmented, top, thickness, depth + offset[k], J)
         u = c - v_n
-        nu = (self.vel[rows] - u @ C_nb.T).ravel()
-        H = np.einsum("ij,kjn->kin", C_nb, J)
-        H[:, :, 3:6] -= C_nb
-        for k in range(m):
-            H[k, :, 6:9] = C_nb @ skew(u[k])
-        H[:, :, 2] += dc_dd @ C_nb.T
-        return nu, H.reshape(3 * m, -1), np.eye(3 * m) * self.variance
+        r = 3 * k
+        nu[r : r + 3] = vel_b[k] - C_nb @ u
+        H[r : r + 3] = C_nb @ J
+        H[r : r + 3, 3:6] -= C_nb
+        H[r : r + 3, 6:9] = C_nb @ skew(u)
+        H[r : r + 3, 2] += C_nb @ dc_dd
+    return nu, H
 
 
 @dataclass

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from navfusion.aiding.base import Aid
-from navfusion.filter.states import ProfileGrid, StateLayout, current_at
+from navfusion.filter.states import ProfileGrid, StateLayout, current_at, grid_args
 
 COLUMNS = ["current_n", "current_e", "current_d"]
 
@@ -35,7 +35,8 @@ class CurrentFixAid(Aid):
         self.z_n = values
         self.R = np.eye(3) * sigma**2
         self.datum_height = datum_height
-        self.grid = grid
+        self.augmented = layout.augmented
+        self.grid_args = grid_args(grid)
         self.samples = np.ones(len(self.t), np.int64)
         self.reacquire = (
             slice(layout.current, layout.current + 3)
@@ -45,7 +46,7 @@ class CurrentFixAid(Aid):
 
     def compute(self, i, dt, x_nav, nominal, omega_ib_b):
         depth = self.datum_height - x_nav[2] + x_nav[5] * dt
-        c, J, dc_dd = current_at(self.layout, self.grid, nominal, depth)
-        H = J[0].copy()
-        H[:, 2] += dc_dd[0]
-        return self.z_n[i] - c[0], H, self.R
+        H = np.zeros((3, self.layout.n))
+        c, dc_dd = current_at(nominal, self.augmented, *self.grid_args, depth, H)
+        H[:, 2] += dc_dd
+        return self.z_n[i] - c, H, self.R

@@ -10,9 +10,10 @@ identified first by RLS (observer paper eq. 9) over this mission's DVL-locked sp
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from navfusion.aiding.base import Aid
-from navfusion.filter.states import ProfileGrid, StateLayout, current_at
+from navfusion.filter.states import ProfileGrid, StateLayout, current_at, grid_args
 from navfusion.model import (
     ThreeDofParams,
     regression_data,
@@ -100,7 +101,8 @@ class ModelVelocityAid(Aid):
         self.nu_r_b = nu_r_b
         self.R = np.eye(3) * sigma**2
         self.datum_height = datum_height
-        self.grid = grid
+        self.augmented = layout.augmented
+        self.grid_args = grid_args(grid)
         self.samples = np.ones(len(self.t), np.int64)
 
     @classmethod
@@ -113,12 +115,21 @@ class ModelVelocityAid(Aid):
         return cls(ts, nu, **kwargs)
 
     def compute(self, i, dt, x_nav, nominal, omega_ib_b):
-        C_nb = quat_to_dcm(x_nav[6:10]).T
         depth = self.datum_height - x_nav[2] + x_nav[5] * dt
-        c, J, dc_dd = current_at(self.layout, self.grid, nominal, depth)
-        w_n = x_nav[3:6] - c[0]
-        H = -C_nb @ J[0]
-        H[:, 3:6] += C_nb
-        H[:, 6:9] = C_nb @ skew(w_n)
-        H[:, 2] -= C_nb @ dc_dd[0]
-        return self.nu_r_b[i] - C_nb @ w_n, H, self.R
+        nu, H = _through_water(self.nu_r_b[i], x_nav, nominal, depth, self.augmented,
+                               *self.grid_args)  # fmt: skip
+        return nu, H, self.R
+
+
+@njit(cache=True)
+def _through_water(nu_r_b, x_nav, nominal, depth, augmented, top, thickness):
+    """Innovation and Jacobian of the ModelVelocityAid model (compiled)."""
+    C_nb = quat_to_dcm(x_nav[6:10]).T.copy()
+    J = np.zeros((3, nominal.shape[0]))
+    c, dc_dd = current_at(nominal, augmented, top, thickness, depth, J)
+    w_n = x_nav[3:6] - c
+    H = -C_nb @ J
+    H[:, 3:6] += C_nb
+    H[:, 6:9] = C_nb @ skew(w_n)
+    H[:, 2] -= C_nb @ dc_dd
+    return nu_r_b - C_nb @ w_n, H

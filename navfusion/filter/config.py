@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 from typing import Annotated, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from navfusion.catalog import entry_path, read_toml
@@ -134,13 +135,19 @@ class CurrentState(GaussMarkov):
 class CurrentProfile(_Strict):
     """Depth layers of north/east current from ``top`` to ``bottom`` [m, depth], each
     ``thickness`` thick; the current between layer centres is linearly interpolated.
-    Each layer is a random walk: prior ``sigma`` [m/s], ``random_walk`` [m/s/sqrt(h)]."""
+    Each layer is a random walk (prior ``sigma`` [m/s], ``random_walk`` [m/s/sqrt(h)]) or,
+    with ``correlation_time`` [s], first-order Gauss-Markov of steady-state ``sigma``.
+
+    A run keeps only the layers its mission can touch (``covering``): a layer no bin and
+    no vehicle depth reaches is never observed and never correlated with anything, so
+    dropping it changes no estimate and saves its share of every covariance product."""
 
     top: Annotated[float, Field(ge=0)] = 0.0
     bottom: Positive
     thickness: Positive
     sigma: Positive = 0.3
     random_walk: Positive = 0.05
+    correlation_time: Positive | None = None
 
     @model_validator(mode="after")
     def _layers(self):
@@ -156,6 +163,15 @@ class CurrentProfile(_Strict):
 
     def grid(self) -> ProfileGrid:
         return ProfileGrid(self.top, self.thickness, self.n_layers)
+
+    def covering(self, shallowest: float, deepest: float) -> CurrentProfile:
+        """The same layers, cut to those the interpolation reads for depths in
+        [shallowest, deepest] (ProfileGrid.weights), on the same layer centres."""
+        j0, _, _, _ = self.grid().weights(np.array([shallowest, deepest]))
+        first, last = int(j0[0]), min(int(j0[1]) + 2, self.n_layers)  # last exclusive
+        first = min(first, last - 2)
+        top = self.top + first * self.thickness
+        return self.model_copy(update={"top": top, "bottom": top + (last - first) * self.thickness})
 
 
 class DepthBias(_Strict):

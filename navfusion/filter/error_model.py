@@ -47,9 +47,15 @@ def system_matrix(
 ) -> None:
     """Fill F (n, n) in place for the nominal state x_nav and bias-corrected IMU means.
 
-    ``augmented`` holds the start indices (dvl_scale, dvl_misalignment, current), -1 when
-    absent; ``tau`` the correlation times (accel bias, gyro bias, current) [s]. The gyro
-    rate enters only through omega_in (Groves' F has no omega_ib term in the NED form).
+    ``augmented`` holds the start indices (dvl_scale, dvl_misalignment, current,
+    current_profile), -1 when absent, and the number of profile layers
+    (StateLayout.augmented); ``tau`` the correlation times (accel bias, gyro bias, current,
+    profile layers; infinite for random-walk layers) [s]. The gyro rate enters only
+    through omega_in (Groves' F has no omega_ib term in the NED form).
+
+    Only the 15 navigation and IMU-bias states are coupled; every augmented state is its
+    own first-order process (a diagonal entry of F or none), which the propagation
+    exploits (navfusion.filter.eskf.discretize_blocks).
     """
     F[:, :] = 0.0
     lat, h = x_nav[0], x_nav[2]
@@ -135,7 +141,11 @@ def system_matrix(
     if i_cur >= 0:
         for i in range(3):
             F[i_cur + i, i_cur + i] = -1.0 / tau[2]
-    # DVL scale factor and misalignment are random constants: zero rows
+    # profile layers: Gauss-Markov when tau[3] is finite, else random walks (zero rows)
+    if augmented[3] >= 0 and np.isfinite(tau[3]):
+        for i in range(2 * augmented[4]):
+            F[augmented[3] + i, augmented[3] + i] = -1.0 / tau[3]
+    # DVL scale factor, misalignment and offsets, depth offset: random constants, zero rows
 
 
 @njit(cache=True)

@@ -12,7 +12,8 @@ from numba import njit
 
 from navfusion.earth import radii_of_curvature
 from navfusion.filter.error_model import system_matrix
-from navfusion.ins import integrate_span
+from navfusion.filter.states import N_BASE as N_CORE
+from navfusion.ins import integrate_corrected
 from navfusion.rotation import quat_multiply, quat_normalize, rotvec_to_quat
 
 MAX_SUBSTEP = 1.0  # s: longer intervals are split so the series below stays short
@@ -50,44 +51,6 @@ def _negligible(term: np.ndarray, M: np.ndarray, coef: float, Qd: np.ndarray) ->
             if abs(term[i, c]) > TOLERANCE or abs(coef * M[i, c]) > TOLERANCE * sd[i] * sd[c]:
                 return False
     return True
-
-
-@njit(cache=True)
-def _discretize_step(F: np.ndarray, q: np.ndarray, dt: float):
-    """_series on the states that move: those with a non-zero in F's row or column or q.
-
-    The others (random constants seen only by measurements: DVL scale factor and
-    misalignment, depth offset) have Phi rows of the identity and zero Qd; leaving them
-    out of the products changes no bit of the result (their terms are exact zeros) and
-    saves a third of the work with 20 states.
-    """
-    n = F.shape[0]
-    active = np.zeros(n, np.bool_)
-    for i in range(n):
-        if q[i] != 0.0:
-            active[i] = True
-        for j in range(n):
-            if F[i, j] != 0.0:
-                active[i] = True
-                active[j] = True
-    idx = np.flatnonzero(active)
-    m = idx.shape[0]
-    if m == n:
-        return _series(F, q, dt)
-    Fa = np.empty((m, m))
-    qa = np.empty(m)
-    for a in range(m):
-        qa[a] = q[idx[a]]
-        for b in range(m):
-            Fa[a, b] = F[idx[a], idx[b]]
-    Phi_a, Qd_a = _series(Fa, qa, dt)
-    Phi = np.eye(n)
-    Qd = np.zeros((n, n))
-    for a in range(m):
-        for b in range(m):
-            Phi[idx[a], idx[b]] = Phi_a[a, b]
-            Qd[idx[a], idx[b]] = Qd_a[a, b]
-    return Phi, Qd
 
 
 @njit(cache=True)
@@ -149,7 +112,7 @@ def discretize(F: np.ndarray, q: np.ndarray, dt: float):
     sub-steps composed as Phi = Phi_s^m, Qd = Phi_s Qd Phi_s^T + Qd_s.
     """
     m = max(1, int(np.ceil(dt / MAX_SUBSTEP)))
-    Phi_s, Qd_s = _discretize_step(F, q, dt / m)
+    Phi_s, Qd_s = _series(F, q, dt / m)
     Phi = Phi_s.copy()
     Qd = Qd_s.copy()
     for _ in range(m - 1):
@@ -159,10 +122,66 @@ def discretize(F: np.ndarray, q: np.ndarray, dt: float):
 
 
 @njit(cache=True)
-def propagate_covariance(P: np.ndarray, Phi: np.ndarray, Qd: np.ndarray) -> np.ndarray:
-    """P(-) = Phi P(+) Phi^T + Qd (Kalman filter step 4, Groves section 3.2.2), symmetrized."""
-    out = Phi @ P @ Phi.T + Qd
-    return 0.5 * (out + out.T)
+def discretize_blocks(F: np.ndarray, q: np.ndarray, dt: float):
+    """discretize for an error model whose states N_CORE.. are each their own process.
+
+    Only the navigation and IMU-bias states (0..N_CORE) are coupled through F
+    (navfusion.filter.error_model); every augmented state is a random constant, random
+    walk or first-order Gauss-Markov process with F_ii = 0 or -1/tau and no other entry.
+    exp(F dt) is then block diagonal: Phi_c, Qd_c of the coupled block by ``discretize``,
+    and for each other state d_i = exp(F_ii dt), Qd_ii = q_i (1 - d_i^2) / (-2 F_ii)
+    (q_i dt for F_ii = 0), the exact discrete first-order process.
+    """
+    Phi_c, Qd_c = discretize(F[:N_CORE, :N_CORE].copy(), q[:N_CORE].copy(), dt)
+    m = F.shape[0] - N_CORE
+    d = np.ones(m)
+    qd = np.empty(m)
+    for a in range(m):
+        i = N_CORE + a
+        f = F[i, i]
+        if f == 0.0:
+            qd[a] = q[i] * dt
+        else:
+            d[a] = np.exp(f * dt)
+            qd[a] = q[i] * (1.0 - d[a] * d[a]) / (-2.0 * f)
+    return Phi_c, Qd_c, d, qd
+
+
+@njit(cache=True)
+def propagate_blocks(P: np.ndarray, Phi_c: np.ndarray, Qd_c: np.ndarray, d: np.ndarray,
+                     qd: np.ndarray) -> None:  # fmt: skip
+    """P(-) = Phi P(+) Phi^T + Qd in place (Groves section 3.2.2, Kalman filter step 4) for
+    Phi = diag(Phi_c, diag(d)), Qd = diag(Qd_c, diag(qd)) of ``discretize_blocks``.
+
+    Blockwise: P_cc <- Phi_c P_cc Phi_c^T + Qd_c, P_ca <- Phi_c P_ca diag(d),
+    P_aa <- diag(d) P_aa diag(d) + diag(qd): O(c^3 + c^2 n + n^2) instead of O(n^3), the
+    difference between 15 and 86 states being a factor of 40. Exactly symmetric.
+    """
+    c = Phi_c.shape[0]
+    n = P.shape[0]
+    Pcc = Phi_c @ np.ascontiguousarray(P[:c, :c]) @ Phi_c.T + Qd_c
+    Pca = Phi_c @ np.ascontiguousarray(P[:c, c:])
+    for i in range(c):
+        for j in range(c):
+            P[i, j] = 0.5 * (Pcc[i, j] + Pcc[j, i])
+        for a in range(n - c):
+            P[i, c + a] = Pca[i, a] * d[a]
+            P[c + a, i] = P[i, c + a]
+    for a in range(n - c):
+        for b in range(n - c):
+            P[c + a, c + b] *= d[a] * d[b]
+        P[c + a, c + a] += qd[a]
+
+
+@njit(cache=True)
+def transition_product(Phi_c: np.ndarray, d: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """Phi M for the block-diagonal Phi of ``discretize_blocks`` (the smoother's gain)."""
+    c = Phi_c.shape[0]
+    out = np.empty_like(M)
+    out[:c] = Phi_c @ M[:c]
+    for a in range(d.shape[0]):
+        out[c + a] = d[a] * M[c + a]
+    return out
 
 
 @njit(cache=True)
@@ -177,6 +196,49 @@ def innovation_covariance(P: np.ndarray, H: np.ndarray, R: np.ndarray):
 def normalized_innovation_squared(nu: np.ndarray, S: np.ndarray) -> float:
     """NIS = nu^T S^-1 nu, chi-square with dim(nu) degrees of freedom when consistent."""
     return float(nu @ np.linalg.solve(S, nu))
+
+
+@njit(cache=True)
+def compress_measurement(nu: np.ndarray, H: np.ndarray, R: np.ndarray):
+    """A tall measurement with diagonal R reduced to as many rows as H has live columns.
+
+    Whitened (z = R^-1/2 nu, A = R^-1/2 H) and factored A = Q1 R1 on the columns H
+    touches, the update from (Q1^T z, R1, I) equals the update from (nu, H, R): both
+    give the same H^T R^-1 H and H^T R^-1 nu (measurement compression, e.g. an ADCP
+    ensemble of 60 rows seeing 15 states). The part of z outside the range of A is
+    state-independent: NIS = NIS(compressed) + |z|^2 - |Q1^T z|^2 exactly, returned as
+    the second term so the gate keeps the full measurement's dof.
+    Returns (nu_c, H_c, R_c, residual), or the inputs and 0 when nothing is gained.
+    """
+    m, n = H.shape
+    for i in range(m):
+        for j in range(m):
+            if i != j and R[i, j] != 0.0:
+                return nu, H, R, 0.0  # correlated noise: keep the measurement as it is
+    live = np.zeros(n, np.bool_)
+    for i in range(m):
+        for j in range(n):
+            if H[i, j] != 0.0:
+                live[j] = True
+    cols = np.flatnonzero(live)
+    c = cols.shape[0]
+    if c >= m:
+        return nu, H, R, 0.0
+    A = np.empty((m, c))
+    z = np.empty(m)
+    for i in range(m):
+        w = 1.0 / np.sqrt(R[i, i])
+        z[i] = nu[i] * w
+        for a in range(c):
+            A[i, a] = H[i, cols[a]] * w
+    Q, R1 = np.linalg.qr(A)
+    z_c = np.ascontiguousarray(Q.T) @ z
+    H_c = np.zeros((c, n))
+    for a in range(c):
+        for b in range(c):
+            H_c[a, cols[b]] = R1[a, b]
+    residual = max(float(z @ z - z_c @ z_c), 0.0)
+    return z_c, H_c, np.eye(c), residual
 
 
 @njit(cache=True)
@@ -221,43 +283,19 @@ def inject(x_nav: np.ndarray, nominal: np.ndarray, dx: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def correct_imu(
-    gyro: np.ndarray, accel: np.ndarray, gyro_c: np.ndarray, accel_c: np.ndarray,
-    k0: int, k1: int, b_g: np.ndarray, b_a: np.ndarray,
-) -> None:  # fmt: skip
-    """Write the bias-corrected IMU samples k0+1..k1 into gyro_c/accel_c."""
-    for k in range(k0 + 1, k1 + 1):
-        for i in range(3):
-            gyro_c[k, i] = gyro[k, i] - b_g[i]
-            accel_c[k, i] = accel[k, i] - b_a[i]
+def decay_nominal(nominal: np.ndarray, dt: float, tau: np.ndarray, d: np.ndarray) -> None:
+    """Gauss-Markov estimates relax toward zero as their model does: b <- b exp(-dt/tau).
 
-
-@njit(cache=True)
-def interval_means(gyro_c: np.ndarray, accel_c: np.ndarray, t: np.ndarray, k0: int, k1: int):
-    """Time means of the (corrected) IMU samples over (t[k0], t[k1]]: what F is built from."""
-    w = np.zeros(3)
-    f = np.zeros(3)
-    for k in range(k0 + 1, k1 + 1):
-        dt = t[k] - t[k - 1]
-        for i in range(3):
-            w[i] += gyro_c[k, i] * dt
-            f[i] += accel_c[k, i] * dt
-    span = t[k1] - t[k0]
-    return w / span, f / span
-
-
-@njit(cache=True)
-def decay_nominal(nominal: np.ndarray, dt: float, augmented: np.ndarray, tau: np.ndarray) -> None:
-    """Gauss-Markov estimates relax toward zero as their model does: b <- b exp(-dt/tau)."""
+    The IMU biases with tau[0], tau[1]; the augmented states by their transition d of
+    ``discretize_blocks`` (1 for random constants and random walks).
+    """
     ea = np.exp(-dt / tau[0])
     eg = np.exp(-dt / tau[1])
     for i in range(3):
         nominal[9 + i] *= ea
         nominal[12 + i] *= eg
-    if augmented[2] >= 0:
-        ec = np.exp(-dt / tau[2])
-        for i in range(3):
-            nominal[augmented[2] + i] *= ec
+    for a in range(d.shape[0]):
+        nominal[N_CORE + a] *= d[a]
 
 
 @njit(cache=True)
@@ -302,12 +340,12 @@ def store_epoch(e: int, P: np.ndarray, nominal: np.ndarray, variances: np.ndarra
 
 @njit(cache=True)
 def advance(
-    X: np.ndarray,
+    X_e: np.ndarray,
+    means: np.ndarray,
+    omega_e: np.ndarray,
     t: np.ndarray,
     gyro: np.ndarray,
     accel: np.ndarray,
-    gyro_c: np.ndarray,
-    accel_c: np.ndarray,
     epoch_index: np.ndarray,
     e0: int,
     e1: int,
@@ -322,10 +360,13 @@ def advance(
 ) -> None:
     """Forward time update from epoch e0 to epoch e1 (no measurements in between).
 
-    For each interval: bias-corrected strapdown over the IMU samples (ins.integrate_span),
-    F at the interval's start state with the interval-mean IMU rates, exact discretization,
-    P propagation. Stores diag(P), the nominal augmented states and, when P_store has
-    rows, P for the smoother (its upper triangle, pack_upper).
+    For each interval: bias-corrected strapdown over the IMU samples
+    (ins.integrate_corrected), F at the interval's start state with the interval-mean IMU
+    rates, exact blockwise discretization and P propagation (discretize_blocks,
+    propagate_blocks). Keeps per epoch the nominal state X_e, the interval means
+    (omega_ib_b, f_ib_b) the smoother rebuilds F from, the corrected gyro sample at the
+    epoch (omega_e, for lever arms), diag(P), the nominal augmented states and, when
+    P_store has rows, P for the smoother (its upper triangle, pack_upper).
     """
     n = P.shape[0]
     F = np.zeros((n, n))
@@ -333,13 +374,17 @@ def advance(
     for e in range(e0 + 1, e1 + 1):
         k0, k1 = epoch_index[e - 1], epoch_index[e]
         dt = t[k1] - t[k0]
-        correct_imu(gyro, accel, gyro_c, accel_c, k0, k1, nominal[12:15], nominal[9:12])
-        w, f = interval_means(gyro_c, accel_c, t, k0, k1)
-        system_matrix(F, X[k0], f, w, augmented, tau)
-        integrate_span(X, k0, k1, t, gyro_c, accel_c)
-        Phi, Qd = discretize(F, q, dt)
-        P[:, :] = propagate_covariance(P, Phi, Qd)
-        decay_nominal(nominal, dt, augmented, tau)
+        x = X_e[e - 1].copy()
+        w, f, omega = integrate_corrected(x, k0, k1, t, gyro, accel, nominal[12:15],
+                                          nominal[9:12])  # fmt: skip
+        system_matrix(F, X_e[e - 1], f, w, augmented, tau)
+        X_e[e] = x
+        means[e, :3] = w
+        means[e, 3:] = f
+        omega_e[e] = omega
+        Phi_c, Qd_c, d, qd = discretize_blocks(F, q, dt)
+        propagate_blocks(P, Phi_c, Qd_c, d, qd)
+        decay_nominal(nominal, dt, tau, d)
         for i in range(n):
             variances[e, i] = P[i, i]
         nominal_store[e] = nominal

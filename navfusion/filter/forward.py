@@ -18,6 +18,7 @@ import numpy as np
 
 from navfusion.filter.eskf import (
     advance,
+    compress_measurement,
     inject,
     innovation_covariance,
     joseph_update,
@@ -29,12 +30,21 @@ from navfusion.filter.health import CovarianceMonitor, imu_gaps, in_imu_gap, res
 from navfusion.filter.initialization import InitialState
 from navfusion.filter.noise import ProcessModel
 
+COMPRESS_ROWS = 6  # taller measurements (ADCP ensembles) are compressed before the update
 PROGRESS_MIN_GROUPS = 1000  # runs shorter than this finish before a bar is worth drawing
 
 
+TICK_TOLERANCE = 1e-6  # s: t[k0] + j * interval computed in floating point misses rows by ulps
+
+
 def _ticks(t: np.ndarray, k0: int, interval: float) -> np.ndarray:
-    """IMU rows at or just after t[k0] + j * interval, up to the end."""
-    times = np.arange(t[k0], t[-1], interval)
+    """IMU rows at or just after t[k0] + j * interval, up to the end.
+
+    A row within TICK_TOLERANCE before the tick counts as on it: without the tolerance a
+    tick at 0.3 s whose row holds 0.30000000000000004 moved to the next row and added an
+    epoch beside the DVL's at 0.3 s.
+    """
+    times = np.arange(t[k0], t[-1], interval) - TICK_TOLERANCE
     return np.minimum(np.searchsorted(t, times, side="left"), len(t) - 1)
 
 
@@ -117,10 +127,12 @@ class Schedule:
 class ForwardPass:
     """Closed-loop ESKF over the IMU record; keeps what outputs and the smoother need.
 
-    After ``run``: X (N, 10) nominal states (corrected at epochs), gyro_c/accel_c the
-    bias-corrected IMU samples, and per epoch: variances (E, n), nominal_store (E, n),
-    corrections (E, n) fed back, P_store (E, n (n + 1) / 2) posterior covariances when
-    smoothing (upper triangles, eskf.pack_upper).
+    After ``run``, per epoch: X_e (E, 10) nominal navigation states (corrected),
+    means (E, 6) the interval-mean bias-corrected gyro and accelerometer rates of the
+    interval ending there, omega_e (E, 3) the corrected gyro sample, variances (E, n),
+    nominal_store (E, n), corrections (E, n) fed back, P_store (E, n (n + 1) / 2)
+    posterior covariances when smoothing (upper triangles, eskf.pack_upper). Nothing is
+    kept per IMU sample.
     ``monitor`` checks P after every propagation span and update (navfusion.filter.health:
     NaN always; symmetry and definiteness, after every epoch, in debug mode);
     ``restart(k, x_held, gap_s, P_held) -> (x_nav, sigma)`` gives the state to restart
@@ -137,11 +149,13 @@ class ForwardPass:
         self.t, self.gyro, self.accel = t, gyro, accel
         self.model = model
         self.schedule = schedule
-        self.X = np.empty((len(t), 10))
-        self.X[init.k0] = init.x_nav
-        self.gyro_c, self.accel_c = gyro.copy(), accel.copy()
+        self.X_e = np.empty((E, 10))
+        self.X_e[0] = init.x_nav
+        self.means = np.zeros((E, 6))
+        self.omega_e = np.empty((E, 3))
         self.nominal = np.zeros(n)
         self.P = np.diag(np.r_[init.sigma, model.sigma0[9:]] ** 2)
+        self.omega_e[0] = gyro[init.k0]  # the biases start at zero
         self.variances = np.empty((E, n))
         self.nominal_store = np.empty((E, n))
         self.P_store = np.empty((E if store_covariance else 0, n * (n + 1) // 2))
@@ -168,7 +182,7 @@ class ForwardPass:
         steps = range(e0, e1) if self.monitor.debug else [e0]
         for e in steps:
             end = e + 1 if self.monitor.debug else e1
-            advance(self.X, self.t, self.gyro, self.accel, self.gyro_c, self.accel_c,
+            advance(self.X_e, self.means, self.omega_e, self.t, self.gyro, self.accel,
                     self.schedule.epoch_index, e, end, self.P, self.nominal, m.q, m.augmented,
                     m.tau, self.variances, self.nominal_store, self.P_store)  # fmt: skip
             self.monitor.check(self.P, self.t[self.schedule.epoch_index[end]], "propagation")
@@ -181,9 +195,8 @@ class ForwardPass:
         gap_s = self.t[k] - self.t[k_prev]
         if self.restart is None:
             raise ValueError(f"IMU gap of {gap_s:.3f} s at t = {self.t[k]:.3f} s and no restart")
-        self.X[k], sigma = self.restart(k, self.X[k_prev], gap_s, self.P)
-        self.gyro_c[k] = self.gyro[k] - self.nominal[12:15]
-        self.accel_c[k] = self.accel[k] - self.nominal[9:12]
+        self.X_e[g], sigma = self.restart(k, self.X_e[g - 1], gap_s, self.P)
+        self.omega_e[g] = self.gyro[k] - self.nominal[12:15]
         restart_covariance(self.P, sigma)
         self._store(g)
 
@@ -191,22 +204,25 @@ class ForwardPass:
                 t_valid: float, reacquisitions: dict) -> None:  # fmt: skip
         """Gate and apply one measurement at epoch e; count what happened to it."""
         k = self.schedule.epoch_index[e]
-        x_nav = self.X[k]
-        result = aid.compute(row, t_valid - self.t[k], x_nav, self.nominal, self.gyro_c[k])
+        x_nav = self.X_e[e]
+        result = aid.compute(row, t_valid - self.t[k], x_nav, self.nominal, self.omega_e[e])
         w = int(aid.samples[row]) if hasattr(aid, "samples") else 1
         if isinstance(result, str):
             account.refuse(result, w)
             return
-        nu, H, R = result
+        nu_raw, H, R = result
+        nu, residual = nu_raw, 0.0
+        if len(nu_raw) > COMPRESS_ROWS:
+            nu, H, R, residual = compress_measurement(nu_raw, H, R)
         S, PHt = innovation_covariance(self.P, H, R)
-        nis = normalized_innovation_squared(nu, S)
+        nis = normalized_innovation_squared(nu, S) + residual
         verdict = gate.check(nis)
-        self.decisions.append((t_valid, a, nis, verdict != REFUSE, len(nu), gate.threshold))
+        self.decisions.append((t_valid, a, nis, verdict != REFUSE, len(nu_raw), gate.threshold))
         if verdict == REFUSE:
             account.refuse("gate", w)
             return
         if verdict == REACQUIRE:
-            inflate(self.P, aid.reacquire, nu)
+            inflate(self.P, aid.reacquire, nu_raw)
             S, PHt = innovation_covariance(self.P, H, R)
             reacquisitions[aid.stream] += 1
         dx = joseph_update(self.P, H, R, nu, S, PHt)

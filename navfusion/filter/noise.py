@@ -8,7 +8,8 @@ sigma adds the turn-on (run-to-run) bias.
 
 The water current at the vehicle is first-order Gauss-Markov in time and, optionally, in
 distance travelled (``current_correlation_time``); the current-profile layers are random
-walks, so their estimates need no decay between updates.
+walks (their estimates need no decay between updates) or, with a ``correlation_time``,
+Gauss-Markov.
 """
 
 from __future__ import annotations
@@ -62,9 +63,9 @@ class ProcessModel:
     """What the compiled propagation needs besides the nominal state.
 
     ``q``: white-noise density per error state; ``tau``: correlation times (accel bias,
-    gyro bias, current) [s]; ``augmented``: start indices (dvl_scale, dvl_misalignment,
-    current), -1 when absent; ``sigma0``: initial one-sigma of states 9.. (0..8 come from
-    the initialization).
+    gyro bias, current, profile layers; infinite for random-walk layers) [s];
+    ``augmented``: StateLayout.augmented; ``sigma0``: initial one-sigma of states 9..
+    (0..8 come from the initialization).
     """
 
     q: np.ndarray
@@ -79,8 +80,11 @@ class ProcessModel:
         spec = mission_imu_spec(settings)
         cur = config.states.current
         tau_b = spec.bias_correlation_time_s
-        tau = np.array([tau_b, tau_b, current_correlation_time(cur, navlog) if cur else 1.0])
-        augmented = np.array([layout.dvl_scale, layout.dvl_misalignment, layout.current])
+        prof = config.states.current_profile
+        tau_p = prof.correlation_time if prof and prof.correlation_time else np.inf
+        tau_c = current_correlation_time(cur, navlog) if cur else 1.0
+        tau = np.array([tau_b, tau_b, tau_c, tau_p])
+        augmented = layout.augmented
         ns, bs = config.imu.noise_scale, config.imu.bias_scale
         q = noise_density(
             layout.n,
@@ -108,8 +112,10 @@ class ProcessModel:
         if layout.dvl_bias != ABSENT:
             sigma0[layout.dvl_bias : layout.dvl_bias + 3] = states.dvl_bias.sigma
         if layout.current_profile != ABSENT:
-            prof = config.states.current_profile
             layers = slice(layout.current_profile, layout.current_profile + 2 * layout.n_layers)
-            q[layers] = prof.random_walk**2 / 3600.0  # (m/s/sqrt(h))^2 -> (m/s)^2/s
+            if prof.correlation_time:  # Gauss-Markov with steady-state sigma
+                q[layers] = 2.0 * prof.sigma**2 / prof.correlation_time
+            else:
+                q[layers] = prof.random_walk**2 / 3600.0  # (m/s/sqrt(h))^2 -> (m/s)^2/s
             sigma0[layers] = prof.sigma
         return cls(q, tau, augmented, sigma0)

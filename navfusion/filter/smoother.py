@@ -2,8 +2,8 @@
 
 The forward pass stores, at every covariance epoch, the posterior P, the nominal
 augmented states and the summed closed-loop correction applied there; the nominal
-navigation state at the epoch is the row of the strapdown array X, and the
-bias-corrected IMU samples stay in gyro_c/accel_c. The backward pass rebuilds Phi and Qd
+navigation state at each epoch and the interval-mean bias-corrected IMU rates are kept
+per epoch too (X_e, means). The backward pass rebuilds Phi and Qd
 from those exactly as the forward pass did (so P(-) is bit-identical and need not be
 stored), which bounds the memory by one packed upper triangle of P per covariance epoch.
 
@@ -25,17 +25,18 @@ from numba import njit
 
 from navfusion.filter.error_model import system_matrix
 from navfusion.filter.eskf import (
-    discretize,
+    discretize_blocks,
     inject,
-    interval_means,
-    propagate_covariance,
+    propagate_blocks,
+    transition_product,
     unpack_upper,
 )
 
 
 @njit(cache=True)
-def _gain(P_post: np.ndarray, Phi: np.ndarray, P_prior: np.ndarray) -> np.ndarray:
-    """A = P(+) Phi^T P(-)^-1 by Cholesky on the correlation-scaled P(-).
+def _gain(B: np.ndarray, P_prior: np.ndarray) -> np.ndarray:
+    """A = P(+) Phi^T P(-)^-1 = (P(-)^-1 B)^T for B = Phi P(+), by Cholesky on the
+    correlation-scaled P(-).
 
     The variances span 1e-16 (gyro bias, rad^2/s^2) to 1e2 (position, m^2); scaling by
     the standard deviations keeps the factorization well conditioned.
@@ -47,7 +48,7 @@ def _gain(P_post: np.ndarray, Phi: np.ndarray, P_prior: np.ndarray) -> np.ndarra
         for j in range(n):
             Pn[i, j] = P_prior[i, j] / (d[i] * d[j])
     L = np.linalg.cholesky(Pn)
-    B = Phi @ P_post  # A^T = P(-)^-1 B
+    B = B.copy()
     for i in range(n):
         B[i, :] /= d[i]
     # forward then backward substitution: L L^T Y = B
@@ -76,10 +77,9 @@ def _gain(P_post: np.ndarray, Phi: np.ndarray, P_prior: np.ndarray) -> np.ndarra
 
 @njit(cache=True)
 def rts_backward(
-    X: np.ndarray,
+    X_e: np.ndarray,
+    means: np.ndarray,
     t: np.ndarray,
-    gyro_c: np.ndarray,
-    accel_c: np.ndarray,
     epoch_index: np.ndarray,
     P_store: np.ndarray,
     corrections: np.ndarray,
@@ -97,12 +97,12 @@ def rts_backward(
     F = np.zeros((n, n))
     for e in range(E - 2, -1, -1):
         k0, k1 = epoch_index[e], epoch_index[e + 1]
-        w, f = interval_means(gyro_c, accel_c, t, k0, k1)
-        system_matrix(F, X[k0], f, w, augmented, tau)
-        Phi, Qd = discretize(F, q, t[k1] - t[k0])
+        system_matrix(F, X_e[e], means[e + 1, 3:], means[e + 1, :3], augmented, tau)
+        Phi_c, Qd_c, d, qd = discretize_blocks(F, q, t[k1] - t[k0])
         P_post = unpack_upper(P_store[e], n)
-        P_prior = propagate_covariance(P_post, Phi, Qd)
-        A = _gain(P_post, Phi, P_prior)
+        P_prior = P_post.copy()
+        propagate_blocks(P_prior, Phi_c, Qd_c, d, qd)
+        A = _gain(transition_product(Phi_c, d, P_post), P_prior)
         dxs[e] = A @ (dxs[e + 1] + corrections[e + 1])
         Ps = P_post + A @ (Ps - P_prior) @ A.T
         Ps = 0.5 * (Ps + Ps.T)
@@ -111,8 +111,8 @@ def rts_backward(
     return dxs, var
 
 
-def rts_segments(restarts, X, t, gyro_c, accel_c, epoch_index, P_store, corrections, q,
-                 augmented, tau):  # fmt: skip
+def rts_segments(restarts, X_e, means, t, epoch_index, P_store, corrections, q, augmented,
+                 tau):  # fmt: skip
     """rts_backward over each run of epochs between IMU-gap restarts (epoch indices).
 
     A restart re-initialises the covariance (navfusion.filter.health), so no transition
@@ -124,28 +124,23 @@ def rts_segments(restarts, X, t, gyro_c, accel_c, epoch_index, P_store, correcti
     bounds = np.r_[0, restarts, E].astype(np.int64)
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
         dxs[a:b], var[a:b] = rts_backward(
-            X, t, gyro_c, accel_c, epoch_index[a:b], P_store[a:b], corrections[a:b],
+            X_e[a:b], means[a:b], t, epoch_index[a:b], P_store[a:b], corrections[a:b],
             q, augmented, tau,
         )  # fmt: skip
     return dxs, var
 
 
 @njit(cache=True)
-def apply_corrections(
-    X: np.ndarray,
-    epoch_index: np.ndarray,
-    epochs: np.ndarray,
-    nominal_store: np.ndarray,
-    dxs: np.ndarray,
-):
+def apply_corrections(X_e: np.ndarray, epochs: np.ndarray, nominal_store: np.ndarray,
+                      dxs: np.ndarray):  # fmt: skip
     """Smoothed navigation states (M, 10) and other states (M, n) at the chosen epochs."""
     m = epochs.shape[0]
     n = nominal_store.shape[1]
-    x_out = np.empty((m, X.shape[1]))
+    x_out = np.empty((m, X_e.shape[1]))
     nominal_out = np.empty((m, n))
     for j in range(m):
         e = epochs[j]
-        x = X[epoch_index[e]].copy()
+        x = X_e[e].copy()
         nominal = nominal_store[e].copy()
         inject(x, nominal, dxs[e])
         x_out[j] = x

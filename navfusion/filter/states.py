@@ -22,7 +22,8 @@ current    3      water current in NED [m/s], first-order Gauss-Markov
 depth_bias 1      pressure-depth offset [m], random constant
 dvl_bias   3      DVL velocity offset in body axes [m/s], random constant
 profile    2 L    current-profile layers: north, east water current [m/s] of L depth
-                  layers (random walks), the depth profile the ADCP water track maps
+                  layers (random walks or Gauss-Markov), the depth profile the ADCP
+                  water track maps
 =========  =====  ==============================================================
 
 Augmented states come in this order, each only when the filter configuration declares it.
@@ -33,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 POS = slice(0, 3)
 VEL = slice(3, 6)
@@ -88,6 +90,13 @@ class StateLayout:
         return cls(n=n, n_layers=n_layers, **starts)
 
     @property
+    def augmented(self) -> np.ndarray:
+        """(dvl_scale, dvl_misalignment, current, current_profile, n_layers): the starts
+        (ABSENT when undeclared) and layer count the compiled error model reads."""
+        return np.array([self.dvl_scale, self.dvl_misalignment, self.current,
+                         self.current_profile, self.n_layers], np.int64)  # fmt: skip
+
+    @property
     def has_current(self) -> bool:
         """The filter estimates the water current (at the vehicle, in layers, or both)."""
         return self.current != ABSENT or self.current_profile != ABSENT
@@ -134,35 +143,44 @@ class ProfileGrid:
         return j0, 1.0 - f, f, np.where(inside, 1.0 / self.thickness, 0.0)
 
 
-def current_at(layout: StateLayout, grid: ProfileGrid | None, nominal: np.ndarray, depth):
-    """Water current in NED at the given depths, from the estimated states, and its Jacobian.
+def grid_args(grid: ProfileGrid | None) -> tuple[float, float]:
+    """(top, thickness) of the grid for the compiled current_at (unused without layers)."""
+    return (grid.top, grid.thickness) if grid is not None else (0.0, 1.0)
+
+
+@njit(cache=True)
+def current_at(nominal: np.ndarray, augmented: np.ndarray, top: float, thickness: float,
+               depth: float, J: np.ndarray):  # fmt: skip
+    """Water current in NED at one depth from the estimated states, and its Jacobian.
 
     c(d) = c_vehicle + sum_j w_j(d) [L_j; 0]: the Gauss-Markov current (uniform, the part
-    that varies fast) plus the interpolated profile layers (the part that varies with
-    depth), each only when declared. Returns c (m, 3), dc/d(dx) (m, 3, n) over the
-    current and layer states, and dc/d(depth) (m, 3).
+    that varies fast) plus the profile layers linearly interpolated as ProfileGrid.weights
+    (the part that varies with depth), each only when declared (``augmented`` is
+    StateLayout.augmented; ``top``, ``thickness`` the grid's). Writes dc/d(dx) into the
+    current and layer columns of J (3, n), which the caller zeroes, and returns c (3,)
+    and dc/d(depth) (3,).
     """
-    depth = np.atleast_1d(np.asarray(depth, dtype=float))
-    m = depth.size
-    c = np.zeros((m, 3))
-    J = np.zeros((m, 3, layout.n))
-    dc_dd = np.zeros((m, 3))
-    if layout.current != ABSENT:
-        i = layout.current
-        c += nominal[i : i + 3]
+    c = np.zeros(3)
+    dc_dd = np.zeros(3)
+    i_cur, i_prof, n_layers = augmented[2], augmented[3], augmented[4]
+    if i_cur >= 0:
         for a in range(3):
-            J[:, a, i + a] = 1.0
-    if layout.current_profile != ABSENT:
-        j0, w0, w1, dw = grid.weights(depth)
-        k0 = layout.current_profile + 2 * j0
-        rows = np.arange(m)
+            c[a] = nominal[i_cur + a]
+            J[a, i_cur + a] = 1.0
+    if i_prof >= 0:
+        s = (depth - top) / thickness - 0.5
+        j0 = int(min(max(np.floor(s), 0.0), n_layers - 2.0))
+        f = s - j0
+        dw = 1.0 / thickness if 0.0 < f < 1.0 else 0.0
+        f = min(max(f, 0.0), 1.0)
+        k0 = i_prof + 2 * j0
         for a in range(2):
             lo, hi = nominal[k0 + a], nominal[k0 + 2 + a]
-            c[:, a] += w0 * lo + w1 * hi
-            dc_dd[:, a] = dw * (hi - lo)
-            J[rows, a, k0 + a] = w0
-            J[rows, a, k0 + 2 + a] = w1
-    return c, J, dc_dd
+            c[a] += (1.0 - f) * lo + f * hi
+            dc_dd[a] = dw * (hi - lo)
+            J[a, k0 + a] = 1.0 - f
+            J[a, k0 + 2 + a] = f
+    return c, dc_dd
 
 
 def vehicle_current(layout: StateLayout, grid: ProfileGrid | None, nominal: np.ndarray,
