@@ -1,16 +1,17 @@
 """Speed benchmark: 15 min, 1 h and 4 h of 200 Hz IMU with DVL 5 Hz, ADCP 1 Hz, depth 2 Hz,
 USBL 0.1 Hz, forward and forward + RTS smoothing, against a compiled floor.
 
-    python benchmarks/speed.py [--minutes 15 60 240] [--filter ins-dvl-usbl]
+    python benchmarks/speed.py [--minutes 15 60 240] [--filter full]
 
 The missions are the dvl-survey scenario with a USBL added, simulated once at the longest
 length, cut to each length and cached as parquet in a temporary folder for the run. Each
 pass runs in a fresh process (after a warm-up run that fills numba's cache) so that its
 peak memory is its own. Prints wall time, real-time factor, microseconds per IMU sample,
 peak resident memory and the wall time as a multiple of the floor (benchmarks/floor.py:
-the same strapdown and a plain Phi P Phi^T + Q at the filter's covariance interval with
-its state count), the time the process took to load numba's cached code on its first
-(30 s) call, which the timing excludes, then the length scaling of the longest run against 1 h.
+the same strapdown and the same blockwise Phi P Phi^T + Qd at the filter's covariance
+interval with its state count for the mission), the time the process took to load
+numba's cached code on its first (30 s) call, which the timing excludes, then the length
+scaling of the longest run against 1 h.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from floor import floor_seconds  # noqa: E402
 
 from navfusion.filter.config import load_filter  # noqa: E402
+from navfusion.filter.mission_fit import fit_to_mission  # noqa: E402
 from navfusion.io import Mission, load_mission, save_mission  # noqa: E402
 from navfusion.sim.scenario import ScenarioSpec, load_scenario, simulate  # noqa: E402
 
@@ -91,22 +93,24 @@ def run_pass(folder: str, filter_name: str, smooth: bool):
     return result
 
 
-def floor_of(folder: str, filter_name: str) -> float:
-    """Floor seconds for the mission in ``folder`` with the filter's states and interval."""
+def floor_of(folder: str, filter_name: str) -> tuple[float, int]:
+    """Floor seconds for the mission in ``folder`` with the filter's states and interval,
+    and that state count."""
     from navfusion.filter.initialization import initialize
     from navfusion.pipeline import imu_arrays
 
     mission = load_mission(folder)
-    config = load_filter(filter_name)
+    config = fit_to_mission(load_filter(filter_name), mission)
     t, gyro, accel, _ = imu_arrays(mission)
     x0 = initialize(mission, config, t, accel).x_nav
-    return floor_seconds(t, gyro, accel, x0, config.layout().n, config.covariance_interval)
+    n = config.layout().n
+    return floor_seconds(t, gyro, accel, x0, n, config.covariance_interval), n
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, nargs="+", default=[15.0, 60.0, 240.0])
-    parser.add_argument("--filter", default="ins-dvl-usbl")
+    parser.add_argument("--filter", default="full")
     args = parser.parse_args()
     lengths = sorted(args.minutes)
     started = time.perf_counter()
@@ -129,8 +133,9 @@ def main() -> None:
                 f"{len(mission.get(s))} {s}" for s in ("dvl", "adcp", "depth", "usbl")
             )
             print(f"\n{duration / 60:.1f} min: {n_imu} IMU samples, {counts} rows")
-            floor = floor_of(folder, args.filter)
-            print(f"floor {floor:.3f} s ({1e6 * floor / n_imu:.2f} us/IMU sample)")
+            floor, n_states = floor_of(folder, args.filter)
+            print(f"{args.filter}: {n_states} states; floor {floor:.3f} s "
+                  f"({1e6 * floor / n_imu:.2f} us/IMU sample)")  # fmt: skip
             run_pass(folder, args.filter, False)  # warm numba's cache
             print(header)
             for smooth in (False, True):

@@ -153,12 +153,14 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solut
     rows = schedule.epoch_index[out_epochs]
     if smooth:
         dxs, var_s = rts_segments(
-            schedule.restarts, fwd.X_e, fwd.means, t, schedule.epoch_index,
+            schedule.restarts, fwd.X_e, fwd.means, t, schedule.epoch_index, fwd.kept,
             fwd.P_store, fwd.corrections, model.q, model.augmented, model.tau,
         )  # fmt: skip
-        monitor.check_variances(var_s, t[schedule.epoch_index], "smoother")
-        x_out, nominal_out = apply_corrections(fwd.X_e, out_epochs, fwd.nominal_store, dxs)
-        var_out = var_s[out_epochs]
+        monitor.check_variances(var_s, t[schedule.epoch_index[fwd.kept]], "smoother")
+        x_out, nominal_out = apply_corrections(
+            fwd.X_e, out_epochs, fwd.nominal_store, dxs, fwd.slot
+        )
+        var_out = var_s[fwd.slot[out_epochs]]
     else:
         x_out = fwd.X_e[out_epochs]
         nominal_out = fwd.nominal_store[out_epochs]

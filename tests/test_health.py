@@ -95,14 +95,13 @@ def test_debug_mode_gives_the_same_solution(mission):
 
 def _poison(monkeypatch, t_bad, spoil):
     """Spoil P right after the first update at or after t_bad."""
-    real = forward.joseph_update
+    real = forward.apply_update
 
-    def update(P, H, R, nu, S, PHt):
-        dx = real(P, H, R, nu, S, PHt)
+    def update(P, *args):
+        real(P, *args)
         if update.t_valid >= t_bad and not update.done:
             spoil(P)
             update.done = True
-        return dx
 
     update.done = False
     real_update = forward.ForwardPass._update
@@ -111,7 +110,7 @@ def _poison(monkeypatch, t_bad, spoil):
         update.t_valid = t_valid
         return real_update(self, e, a, aid, gate, account, row, t_valid, reacq)
 
-    monkeypatch.setattr(forward, "joseph_update", update)
+    monkeypatch.setattr(forward, "apply_update", update)
     monkeypatch.setattr(forward.ForwardPass, "_update", tracked)
 
 

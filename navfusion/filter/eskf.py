@@ -19,6 +19,7 @@ from navfusion.rotation import quat_multiply, quat_normalize, rotvec_to_quat
 MAX_SUBSTEP = 1.0  # s: longer intervals are split so the series below stays short
 MIN_TERMS = 4  # the longest chain of F (position <- gyro bias) has length 3
 MAX_TERMS = 20
+COMPRESS_ROWS = 6  # taller measurements (ADCP ensembles) are compressed before the update
 TOLERANCE = 1e-17
 
 
@@ -260,6 +261,29 @@ def joseph_update(
 
 
 @njit(cache=True)
+def gate_statistics(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
+    """What the gate and the update need of one measurement, in one compiled call:
+    (nu, H, R) compressed when taller than COMPRESS_ROWS (compress_measurement), S and
+    P H^T (innovation_covariance) and the NIS of the full measurement."""
+    residual = 0.0
+    if nu.shape[0] > COMPRESS_ROWS:
+        nu, H, R, residual = compress_measurement(nu, H, R)
+    S, PHt = innovation_covariance(P, H, R)
+    return nu, H, R, S, PHt, normalized_innovation_squared(nu, S) + residual
+
+
+@njit(cache=True)
+def apply_update(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray, S: np.ndarray,
+                 PHt: np.ndarray, x_nav: np.ndarray, nominal: np.ndarray,
+                 correction: np.ndarray) -> None:  # fmt: skip
+    """Joseph update of P, feedback of the estimate into the nominal state (closed loop)
+    and its sum into ``correction`` (what the smoother needs), in one compiled call."""
+    dx = joseph_update(P, H, R, nu, S, PHt)
+    inject(x_nav, nominal, dx)
+    correction += dx
+
+
+@njit(cache=True)
 def inject(x_nav: np.ndarray, nominal: np.ndarray, dx: np.ndarray) -> None:
     """Add the error estimate dx to the nominal state in place (closed-loop feedback).
 
@@ -328,14 +352,16 @@ def unpack_upper(packed: np.ndarray, n: int) -> np.ndarray:
 
 @njit(cache=True)
 def store_epoch(e: int, P: np.ndarray, nominal: np.ndarray, variances: np.ndarray,
-                nominal_store: np.ndarray, P_store: np.ndarray) -> None:  # fmt: skip
-    """Keep diag(P), the nominal augmented states and (when P_store has rows) P at epoch e."""
+                nominal_store: np.ndarray, P_store: np.ndarray,
+                slot: np.ndarray) -> None:  # fmt: skip
+    """Keep diag(P), the nominal augmented states and, at a smoother epoch (slot[e] >= 0),
+    P at epoch e."""
     n = P.shape[0]
     for i in range(n):
         variances[e, i] = P[i, i]
         nominal_store[e, i] = nominal[i]
-    if P_store.shape[0] > 0:
-        pack_upper(P, P_store[e])
+    if slot[e] >= 0:
+        pack_upper(P, P_store[slot[e]])
 
 
 @njit(cache=True)
@@ -357,6 +383,7 @@ def advance(
     variances: np.ndarray,
     nominal_store: np.ndarray,
     P_store: np.ndarray,
+    slot: np.ndarray,
 ) -> None:
     """Forward time update from epoch e0 to epoch e1 (no measurements in between).
 
@@ -365,12 +392,10 @@ def advance(
     rates, exact blockwise discretization and P propagation (discretize_blocks,
     propagate_blocks). Keeps per epoch the nominal state X_e, the interval means
     (omega_ib_b, f_ib_b) the smoother rebuilds F from, the corrected gyro sample at the
-    epoch (omega_e, for lever arms), diag(P), the nominal augmented states and, when
-    P_store has rows, P for the smoother (its upper triangle, pack_upper).
+    epoch (omega_e, for lever arms), and store_epoch's diag(P), nominal states and P.
     """
     n = P.shape[0]
     F = np.zeros((n, n))
-    store_p = P_store.shape[0] > 0
     for e in range(e0 + 1, e1 + 1):
         k0, k1 = epoch_index[e - 1], epoch_index[e]
         dt = t[k1] - t[k0]
@@ -385,8 +410,4 @@ def advance(
         Phi_c, Qd_c, d, qd = discretize_blocks(F, q, dt)
         propagate_blocks(P, Phi_c, Qd_c, d, qd)
         decay_nominal(nominal, dt, tau, d)
-        for i in range(n):
-            variances[e, i] = P[i, i]
-        nominal_store[e] = nominal
-        if store_p:
-            pack_upper(P, P_store[e])
+        store_epoch(e, P, nominal, variances, nominal_store, P_store, slot)

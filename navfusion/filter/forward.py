@@ -18,11 +18,9 @@ import numpy as np
 
 from navfusion.filter.eskf import (
     advance,
-    compress_measurement,
-    inject,
+    apply_update,
+    gate_statistics,
     innovation_covariance,
-    joseph_update,
-    normalized_innovation_squared,
     store_epoch,
 )
 from navfusion.filter.gating import REACQUIRE, REFUSE, Gate, StreamAccount, inflate
@@ -30,14 +28,13 @@ from navfusion.filter.health import CovarianceMonitor, imu_gaps, in_imu_gap, res
 from navfusion.filter.initialization import InitialState
 from navfusion.filter.noise import ProcessModel
 
-COMPRESS_ROWS = 6  # taller measurements (ADCP ensembles) are compressed before the update
 PROGRESS_MIN_GROUPS = 1000  # runs shorter than this finish before a bar is worth drawing
 
 
 TICK_TOLERANCE = 1e-6  # s: t[k0] + j * interval computed in floating point misses rows by ulps
 
 
-def _ticks(t: np.ndarray, k0: int, interval: float) -> np.ndarray:
+def interval_ticks(t: np.ndarray, k0: int, interval: float) -> np.ndarray:
     """IMU rows at or just after t[k0] + j * interval, up to the end.
 
     A row within TICK_TOLERANCE before the tick counts as on it: without the tolerance a
@@ -90,13 +87,13 @@ class Schedule:
         queue = np.concatenate(parts) if parts else np.empty((0, 3))
         queue = queue[np.lexsort((queue[:, 1], queue[:, 0]))]
         k = np.searchsorted(t_imu, queue[:, 0], side="right") - 1
-        out_ticks = _ticks(t_imu, k0, output_interval)
+        out_ticks = interval_ticks(t_imu, k0, output_interval)
         epoch_index = np.unique(
             np.concatenate(
                 [
                     [k0, len(t_imu) - 1],
                     k,
-                    _ticks(t_imu, k0, covariance_interval),
+                    interval_ticks(t_imu, k0, covariance_interval),
                     out_ticks,
                     gaps - 1,
                     gaps,
@@ -115,6 +112,15 @@ class Schedule:
             np.searchsorted(epoch_index, gaps).astype(np.int64),
         )
 
+    def smoother_epochs(self) -> np.ndarray:
+        """The epochs the smoother stands on: the first and last, every epoch with a queued
+        measurement or an output tick, and both sides of each restart. Nothing is fused
+        between two of them, so one composed transition links them exactly and the
+        covariance need not be kept at the epochs between."""
+        E = len(self.epoch_index)
+        return np.unique(np.r_[0, E - 1, self.epoch, np.flatnonzero(self.output),
+                               self.restarts - 1, self.restarts]).astype(np.int64)  # fmt: skip
+
     def groups(self):
         """(epoch, first, end) of each run of queued measurements sharing an epoch."""
         if not len(self.epoch):
@@ -130,9 +136,10 @@ class ForwardPass:
     After ``run``, per epoch: X_e (E, 10) nominal navigation states (corrected),
     means (E, 6) the interval-mean bias-corrected gyro and accelerometer rates of the
     interval ending there, omega_e (E, 3) the corrected gyro sample, variances (E, n),
-    nominal_store (E, n), corrections (E, n) fed back, P_store (E, n (n + 1) / 2)
-    posterior covariances when smoothing (upper triangles, eskf.pack_upper). Nothing is
-    kept per IMU sample.
+    nominal_store (E, n), corrections (E, n) fed back; when smoothing, P_store
+    (K, n (n + 1) / 2) the posterior covariances at the K smoother epochs ``kept``
+    (Schedule.smoother_epochs; upper triangles, eskf.pack_upper), ``slot`` mapping an
+    epoch to its row. Nothing is kept per IMU sample.
     ``monitor`` checks P after every propagation span and update (navfusion.filter.health:
     NaN always; symmetry and definiteness, after every epoch, in debug mode);
     ``restart(k, x_held, gap_s, P_held) -> (x_nav, sigma)`` gives the state to restart
@@ -158,7 +165,11 @@ class ForwardPass:
         self.omega_e[0] = gyro[init.k0]  # the biases start at zero
         self.variances = np.empty((E, n))
         self.nominal_store = np.empty((E, n))
-        self.P_store = np.empty((E if store_covariance else 0, n * (n + 1) // 2))
+        # the smoother's covariances, only at its epochs: slot[e] is epoch e's row or -1
+        self.kept = schedule.smoother_epochs() if store_covariance else np.empty(0, np.int64)
+        self.slot = np.full(E, -1, np.int64)
+        self.slot[self.kept] = np.arange(len(self.kept))
+        self.P_store = np.empty((len(self.kept), n * (n + 1) // 2))
         self.corrections = np.zeros((E, n))
         self.updated = np.zeros(E, bool)
         # one (t, aid, nis, accepted) per gated measurement: a few per second, not per sample
@@ -166,7 +177,8 @@ class ForwardPass:
         self._store(0)
 
     def _store(self, e: int) -> None:
-        store_epoch(e, self.P, self.nominal, self.variances, self.nominal_store, self.P_store)
+        store_epoch(e, self.P, self.nominal, self.variances, self.nominal_store, self.P_store,
+                    self.slot)  # fmt: skip
 
     def _advance(self, e0: int, e1: int) -> None:
         """Time update e0 -> e1, restarting after any IMU gap instead of integrating it."""
@@ -184,7 +196,8 @@ class ForwardPass:
             end = e + 1 if self.monitor.debug else e1
             advance(self.X_e, self.means, self.omega_e, self.t, self.gyro, self.accel,
                     self.schedule.epoch_index, e, end, self.P, self.nominal, m.q, m.augmented,
-                    m.tau, self.variances, self.nominal_store, self.P_store)  # fmt: skip
+                    m.tau, self.variances, self.nominal_store, self.P_store,
+                    self.slot)  # fmt: skip
             self.monitor.check(self.P, self.t[self.schedule.epoch_index[end]], "propagation")
 
     def _restart(self, g: int) -> None:
@@ -211,11 +224,7 @@ class ForwardPass:
             account.refuse(result, w)
             return
         nu_raw, H, R = result
-        nu, residual = nu_raw, 0.0
-        if len(nu_raw) > COMPRESS_ROWS:
-            nu, H, R, residual = compress_measurement(nu_raw, H, R)
-        S, PHt = innovation_covariance(self.P, H, R)
-        nis = normalized_innovation_squared(nu, S) + residual
+        nu, H, R, S, PHt, nis = gate_statistics(self.P, H, R, nu_raw)
         verdict = gate.check(nis)
         self.decisions.append((t_valid, a, nis, verdict != REFUSE, len(nu_raw), gate.threshold))
         if verdict == REFUSE:
@@ -225,10 +234,8 @@ class ForwardPass:
             inflate(self.P, aid.reacquire, nu_raw)
             S, PHt = innovation_covariance(self.P, H, R)
             reacquisitions[aid.stream] += 1
-        dx = joseph_update(self.P, H, R, nu, S, PHt)
+        apply_update(self.P, H, R, nu, S, PHt, x_nav, self.nominal, self.corrections[e])
         self.monitor.check(self.P, t_valid, f"{aid.stream} update")
-        inject(x_nav, self.nominal, dx)
-        self.corrections[e] += dx
         self.updated[e] = True
         account.used += w
 

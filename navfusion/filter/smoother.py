@@ -3,9 +3,10 @@
 The forward pass stores, at every covariance epoch, the posterior P, the nominal
 augmented states and the summed closed-loop correction applied there; the nominal
 navigation state at each epoch and the interval-mean bias-corrected IMU rates are kept
-per epoch too (X_e, means). The backward pass rebuilds Phi and Qd
-from those exactly as the forward pass did (so P(-) is bit-identical and need not be
-stored), which bounds the memory by one packed upper triangle of P per covariance epoch.
+per epoch too (X_e, means). The backward pass rebuilds Phi and Qd from those exactly as
+the forward pass did (so P(-) need not be stored), and stands only on the epochs where
+something was fused or is output (Schedule.smoother_epochs), composing the transitions
+between them: the memory is one packed upper triangle of P per such epoch.
 
 With closed-loop feedback the forward error estimates are zero after every reset, so
 the RTS fixed-interval recursion
@@ -76,64 +77,85 @@ def _gain(B: np.ndarray, P_prior: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def _transition(X_e, means, t, epoch_index, a, b, q, augmented, tau, F):
+    """The blockwise transition and noise (discretize_blocks) from epoch a to epoch b,
+    composed over the epochs between: Phi = Phi_s Phi, Qd = Phi_s Qd Phi_s^T + Qd_s, each
+    sub-step rebuilt from the forward pass's state and IMU means exactly as it ran."""
+    for e in range(a + 1, b + 1):
+        system_matrix(F, X_e[e - 1], means[e, 3:], means[e, :3], augmented, tau)
+        dt = t[epoch_index[e]] - t[epoch_index[e - 1]]
+        Phi_s, Qd_s, d_s, qd_s = discretize_blocks(F, q, dt)
+        if e == a + 1:
+            Phi, Qd, d, qd = Phi_s, Qd_s, d_s, qd_s
+        else:
+            Phi = Phi_s @ Phi
+            Qd = Phi_s @ Qd @ Phi_s.T + Qd_s
+            qd = d_s * d_s * qd + qd_s
+            d = d_s * d
+    return Phi, 0.5 * (Qd + Qd.T), d, qd
+
+
+@njit(cache=True)
 def rts_backward(
     X_e: np.ndarray,
     means: np.ndarray,
     t: np.ndarray,
     epoch_index: np.ndarray,
+    kept: np.ndarray,
     P_store: np.ndarray,
     corrections: np.ndarray,
     q: np.ndarray,
     augmented: np.ndarray,
     tau: np.ndarray,
 ):
-    """Smoothed error estimates dx^s (E, n) and variances diag(P^s) (E, n) at every epoch."""
-    E, n = corrections.shape
-    dxs = np.zeros((E, n))
-    var = np.zeros((E, n))
-    Ps = unpack_upper(P_store[E - 1], n)
+    """Smoothed error estimates dx^s (K, n) and variances diag(P^s) (K, n) at the K
+    smoother epochs ``kept`` (whose posterior covariances P_store holds, in order)."""
+    K = kept.shape[0]
+    n = corrections.shape[1]
+    dxs = np.zeros((K, n))
+    var = np.zeros((K, n))
+    Ps = unpack_upper(P_store[K - 1], n)
     for i in range(n):
-        var[E - 1, i] = Ps[i, i]
+        var[K - 1, i] = Ps[i, i]
     F = np.zeros((n, n))
-    for e in range(E - 2, -1, -1):
-        k0, k1 = epoch_index[e], epoch_index[e + 1]
-        system_matrix(F, X_e[e], means[e + 1, 3:], means[e + 1, :3], augmented, tau)
-        Phi_c, Qd_c, d, qd = discretize_blocks(F, q, t[k1] - t[k0])
-        P_post = unpack_upper(P_store[e], n)
+    for j in range(K - 2, -1, -1):
+        Phi_c, Qd_c, d, qd = _transition(X_e, means, t, epoch_index, kept[j], kept[j + 1], q,
+                                         augmented, tau, F)  # fmt: skip
+        P_post = unpack_upper(P_store[j], n)
         P_prior = P_post.copy()
         propagate_blocks(P_prior, Phi_c, Qd_c, d, qd)
         A = _gain(transition_product(Phi_c, d, P_post), P_prior)
-        dxs[e] = A @ (dxs[e + 1] + corrections[e + 1])
+        dxs[j] = A @ (dxs[j + 1] + corrections[kept[j + 1]])
         Ps = P_post + A @ (Ps - P_prior) @ A.T
         Ps = 0.5 * (Ps + Ps.T)
         for i in range(n):
-            var[e, i] = Ps[i, i]
+            var[j, i] = Ps[i, i]
     return dxs, var
 
 
-def rts_segments(restarts, X_e, means, t, epoch_index, P_store, corrections, q, augmented,
-                 tau):  # fmt: skip
-    """rts_backward over each run of epochs between IMU-gap restarts (epoch indices).
+def rts_segments(restarts, X_e, means, t, epoch_index, kept, P_store, corrections, q,
+                 augmented, tau):  # fmt: skip
+    """rts_backward over each run of smoother epochs between IMU-gap restarts.
 
     A restart re-initialises the covariance (navfusion.filter.health), so no transition
     links the epochs either side of it: each segment is smoothed on its own.
     """
-    E, n = corrections.shape
-    dxs = np.zeros((E, n))
-    var = np.zeros((E, n))
-    bounds = np.r_[0, restarts, E].astype(np.int64)
+    K, n = len(kept), corrections.shape[1]
+    dxs = np.zeros((K, n))
+    var = np.zeros((K, n))
+    bounds = np.r_[0, np.searchsorted(kept, restarts), K].astype(np.int64)
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
         dxs[a:b], var[a:b] = rts_backward(
-            X_e[a:b], means[a:b], t, epoch_index[a:b], P_store[a:b], corrections[a:b],
-            q, augmented, tau,
-        )  # fmt: skip
+            X_e, means, t, epoch_index, kept[a:b], P_store[a:b], corrections, q, augmented, tau
+        )
     return dxs, var
 
 
 @njit(cache=True)
 def apply_corrections(X_e: np.ndarray, epochs: np.ndarray, nominal_store: np.ndarray,
-                      dxs: np.ndarray):  # fmt: skip
-    """Smoothed navigation states (M, 10) and other states (M, n) at the chosen epochs."""
+                      dxs: np.ndarray, slot: np.ndarray):  # fmt: skip
+    """Smoothed navigation states (M, 10) and other states (M, n) at the chosen epochs
+    (smoother epochs: dxs[slot[e]] is epoch e's smoothed error)."""
     m = epochs.shape[0]
     n = nominal_store.shape[1]
     x_out = np.empty((m, X_e.shape[1]))
@@ -142,7 +164,7 @@ def apply_corrections(X_e: np.ndarray, epochs: np.ndarray, nominal_store: np.nda
         e = epochs[j]
         x = X_e[e].copy()
         nominal = nominal_store[e].copy()
-        inject(x, nominal, dxs[e])
+        inject(x, nominal, dxs[slot[e]])
         x_out[j] = x
         nominal_out[j] = nominal
     return x_out, nominal_out
