@@ -120,6 +120,19 @@ class DropoutsSpec(_Table):
     intermittent: dict[str, IntermittentSpec] = {}
 
 
+_NAV = sensors.OnboardNav()
+
+
+class NavlogSpec(_Table):
+    """Errors of the vehicle's onboard INS/DVL navigation that writes the navlog."""
+
+    heading_sigma_deg: float | None = Field(default=None, ge=0)  # None: the launch heading's
+    dvl_scale_sigma_percent: float | None = Field(default=None, ge=0)  # None: the DVL's
+    velocity_bias_sigma: float = Field(default=_NAV.velocity_bias_sigma, ge=0)
+    velocity_noise: float = Field(default=_NAV.velocity_noise, ge=0)
+    reconvergence_s: float = Field(default=_NAV.reconvergence_s, gt=0)
+
+
 class LaunchSpec(_Table):
     """One-sigma launch errors; defaults follow the IMU grade (LAUNCH_ERRORS)."""
 
@@ -143,6 +156,7 @@ class ScenarioSpec(_Table):
     plan: list[dict[str, Any]] = Field(min_length=1)
     dropouts: DropoutsSpec = DropoutsSpec()
     launch: LaunchSpec = LaunchSpec()
+    navlog: NavlogSpec = NavlogSpec()
     runs: list[tuple[float, float]] = []  # named analysis windows (e.g. the Tamar runs)
     # filters/ entries (or TOML paths) that ``navfusion run`` processes the mission with
     filters: list[str] = Field(default=["ins-dvl", "ins-depth"], min_length=1)
@@ -236,10 +250,17 @@ def _grade_of(imu_name: str) -> str:
 
 
 def _apply_dropouts(
-    streams: dict[str, pd.DataFrame], spec: ScenarioSpec, rng: np.random.Generator, source
+    streams: dict[str, pd.DataFrame],
+    spec: ScenarioSpec,
+    rng: np.random.Generator,
+    source,
+    skip: frozenset[str] = frozenset(),
 ) -> dict[str, list]:
+    """Blank the scheduled and intermittent dropouts of every stream but those in ``skip``."""
     windows: dict[str, list] = {}
     for name, gaps in spec.dropouts.gaps.items():
+        if name in skip:
+            continue
         if name not in streams:
             raise MissionError(
                 source, f"no stream {name!r} to drop", column=f"dropouts.gaps.{name}"
@@ -247,6 +268,8 @@ def _apply_dropouts(
         streams[name], w = dropouts.scheduled_gaps(streams[name], gaps)
         windows.setdefault(name, []).extend(w)
     for name, loss in spec.dropouts.intermittent.items():
+        if name in skip:
+            continue
         if name not in streams:
             raise MissionError(
                 source, f"no stream {name!r} to drop", column=f"dropouts.intermittent.{name}"
@@ -320,9 +343,19 @@ def simulate(
             streams["gnss"] = gnss
     if s.control:
         streams["control"] = sensors.control_log(traj, spec.rates.control)
+    # the onboard navigation uses the same DVL: it sees the dvl stream's dropouts too
+    later = frozenset({"navlog"}) if s.navlog else frozenset()
+    windows = _apply_dropouts(streams, spec, rng, source, skip=later)
     if s.navlog:
-        streams["navlog"] = sensors.navlog(traj, rng, spec.rates.navlog)
-    windows = _apply_dropouts(streams, spec, rng, source)
+        streams["navlog"] = sensors.navlog(
+            traj,
+            rng.spawn(1)[0],  # a child stream: navlog's draws do not shift the draws after it
+            spec.rates.navlog,
+            streams.get("dvl"),
+            imu_spec,
+            _onboard_nav(spec, grade),
+        )
+        windows.update(_apply_dropouts(streams, spec, rng, source, skip=frozenset(streams) - later))
     if "dvl" in streams:
         no_lock = [w for w in dropouts.missing_windows(streams["dvl"], "vx") if w[1] - w[0] > 10]
         windows["dvl_no_lock"] = no_lock
@@ -330,6 +363,30 @@ def simulate(
 
     settings = _mission_settings(spec, traj, imu_spec, grade, seed, windows, rng)
     return Mission(settings=settings, streams=streams)
+
+
+def _onboard_nav(spec: ScenarioSpec, grade: str) -> sensors.OnboardNav:
+    """The onboard navigation's errors: the scenario's [navlog], else by IMU grade and DVL.
+
+    Its heading is as good as the launch heading an operator has (LAUNCH_ERRORS, the same
+    alignment); its DVL scale-factor error is the catalogue DVL's long-term accuracy.
+    """
+    nav = spec.navlog
+    heading = nav.heading_sigma_deg
+    if heading is None:
+        heading = LAUNCH_ERRORS[grade]["sigma_attitude"][2]
+    scale = _NAV.dvl_scale_sigma
+    if nav.dvl_scale_sigma_percent is not None:
+        scale = nav.dvl_scale_sigma_percent * 1e-2
+    elif spec.sensors.dvl:
+        scale = load_sensor(spec.sensors.dvl).scale_factor_si
+    return sensors.OnboardNav(
+        heading_sigma_deg=heading,
+        dvl_scale_sigma=scale,
+        velocity_bias_sigma=nav.velocity_bias_sigma,
+        velocity_noise=nav.velocity_noise,
+        reconvergence_s=nav.reconvergence_s,
+    )
 
 
 def _mission_settings(spec, traj, imu_spec, grade, seed, windows, rng) -> MissionSettings:

@@ -8,14 +8,17 @@ truth sample nearest each tick of their own clock, so their ``t`` is exactly a t
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 import pandas as pd
 import pymap3d
 from numba import njit
 
-from navfusion.earth import omega_en_n
+from navfusion.earth import omega_en_n, radii_of_curvature
 from navfusion.rotation import quat_to_dcm, quat_to_euler
-from navfusion.sensor_specs import DepthSpec, DvlSpec, GnssSpec, ImuSpec, UsblSpec
+from navfusion.sensor_specs import G0, DepthSpec, DvlSpec, GnssSpec, ImuSpec, UsblSpec
 from navfusion.sim.truth import Trajectory
 
 IMU_COLUMNS = ["t", "gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"]
@@ -57,6 +60,15 @@ def _nav_to_body(q_nb: np.ndarray, vec_n: np.ndarray) -> np.ndarray:
     out = np.empty_like(vec_n)
     for k in range(vec_n.shape[0]):
         out[k] = quat_to_dcm(q_nb[k]).T @ vec_n[k]
+    return out
+
+
+@njit(cache=True)
+def _body_to_nav(q_nb: np.ndarray, vec_b: np.ndarray) -> np.ndarray:
+    """vec_n = C_bn vec_b row by row (Groves eq. 2.34 for C_bn)."""
+    out = np.empty_like(vec_b)
+    for k in range(vec_b.shape[0]):
+        out[k] = quat_to_dcm(q_nb[k]) @ vec_b[k]
     return out
 
 
@@ -343,34 +355,146 @@ def control_log(traj: Trajectory, rate_hz: float | None = 10.0) -> pd.DataFrame:
     )
 
 
+@dataclass(frozen=True)
+class OnboardNav:
+    """Error figures of the vehicle's own INS/DVL navigation (one sigma; see ``navlog``)."""
+
+    heading_sigma_deg: float = 0.03  # constant heading error of the onboard solution
+    dvl_scale_sigma: float = 0.002  # constant DVL scale-factor error (sound speed), 0.2 %
+    velocity_bias_sigma: float = 0.001  # m/s per body axis, constant (DVL offset)
+    velocity_noise: float = 0.01  # m/s per axis, white, on the logged velocity
+    reconvergence_s: float = 10.0  # time constant of the velocity error after re-lock
+
+
+def _last_index(event: np.ndarray) -> np.ndarray:
+    """Index of the last True of ``event`` at or before each sample, -1 before the first."""
+    return np.maximum.accumulate(np.where(event, np.arange(len(event)), -1))
+
+
+def _aided_at(t: np.ndarray, dvl: pd.DataFrame | None) -> np.ndarray:
+    """Bottom lock at each time: the latest DVL row at or before it has a velocity."""
+    if dvl is None:
+        return np.ones(len(t), dtype=bool)
+    t_dvl = dvl["t"].to_numpy(float)
+    locked = np.isfinite(dvl["vx"].to_numpy(float))
+    return locked[np.clip(np.searchsorted(t_dvl, t, side="right") - 1, 0, len(t_dvl) - 1)]
+
+
+def _rotate_z(vec_n: np.ndarray, angle: float) -> np.ndarray:
+    """NED vectors turned by ``angle`` about the down axis (a heading error)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.column_stack(
+        [c * vec_n[:, 0] - s * vec_n[:, 1], s * vec_n[:, 0] + c * vec_n[:, 1], vec_n[:, 2]]
+    )
+
+
+def _free_inertial_growth(
+    t: np.ndarray, anchor: np.ndarray, lat: float, imu: ImuSpec, rng: np.random.Generator
+) -> np.ndarray:
+    """Horizontal free-inertial velocity error [m/s] (north, east) since t[anchor].
+
+    Single-axis Schuler loop per horizontal axis (Groves section 5.7.2, short-term limit
+    section 5.7.1): dv' = -g dtheta + a_w, dtheta' = dv / R + b_g with omega_s^2 = g / R.
+    From dv = 0 at the loss of lock, a constant gyro bias gives
+    dv = -R b_g (1 - cos omega_s tau) (-> -g b_g tau^2 / 2 early on), and the accelerometer
+    white noise (VRW) the Schuler-filtered random walk
+    dv(t) = sum_j a_j cos(omega_s (t - t_j)), a_j = VRW sqrt(dt_j) z_j. b_g is the IMU's
+    in-run bias instability (what the aided filter has not calibrated); the accelerometer
+    bias is left out because the aided filter levels the INS until its tilt cancels it
+    (Groves section 5.6.2: tilt = bias / g), so it does not drive the loop at the loss.
+    """
+    r_n, r_e = radii_of_curvature(lat)
+    radius = math.sqrt(r_n * r_e)
+    omega_s = math.sqrt(G0 / radius)
+    start = t[np.maximum(anchor, 0)]
+    b_g = rng.normal(0.0, imu.gyro_bias_instability_si, 2)
+    gyro = -radius * b_g * (1.0 - np.cos(omega_s * (t - start)))[:, None]
+    sigma_a = imu.accel_vrw_si * np.sqrt(_interval_lengths(t))
+    a = rng.standard_normal((len(t), 2)) * sigma_a[:, None]
+    phase = omega_s * (t - t[0])[:, None]
+    # sums restart at each loss of lock: cumulative sums less their value before the anchor
+    sums = []
+    for trig in (np.cos, np.sin):
+        c = np.cumsum(a * trig(phase), axis=0)
+        before = np.where(anchor[:, None] > 0, c[np.maximum(anchor - 1, 0)], 0.0)
+        sums.append(c - before)
+    vrw = np.cos(phase) * sums[0] + np.sin(phase) * sums[1]
+    return gyro + vrw
+
+
 def navlog(
     traj: Trajectory,
     rng: np.random.Generator,
     rate_hz: float = 0.87,
-    sigma_position_m: float = 0.5,
+    dvl: pd.DataFrame | None = None,
+    imu: ImuSpec | None = None,
+    errors: OnboardNav = OnboardNav(),
     sigma_depth_m: float = 0.05,
     sigma_attitude_deg: float = 0.1,
-    sigma_velocity_m_per_s: float = 0.01,
     sigma_rate_rad_per_s: float = 0.002,
 ) -> pd.DataFrame:
-    """The vehicle's own logged navigation (Gavia-like, 0.87 Hz): truth plus white noise.
+    """The vehicle's own logged navigation (Gavia-like, 0.87 Hz) from an onboard INS/DVL.
 
-    u, v, w are body-axis velocity over ground C_bn^T v_n; p, q, r the body rates omega_nb_b.
+    u, v, w are body-axis velocity over ground, p, q, r the body rates omega_nb_b. The
+    onboard solution is a DVL-aided INS; its errors follow the hardware:
+
+    - Bottom lock (``dvl`` rows with a velocity; None: lock throughout): the velocity is the
+      DVL's, v_n_est = R_z(dpsi) C_bn ((1 + s) v_b + b_b) (Groves section 6.5 DVL
+      dead reckoning), with dpsi the heading error, s the DVL scale factor and b_b an offset,
+      constants of the mission, plus white noise on the logged body velocity.
+    - No lock: free inertial from the velocity error held at the loss of lock (zero when
+      the mission starts without lock: aligned at launch), plus the Schuler-loop growth of
+      ``_free_inertial_growth`` scaled by ``imu`` (the scenario's IMU catalogue entry;
+      required when lock is lost). The vertical channel is depth-aided: its error holds.
+    - Re-lock: the velocity error returns to the locked model as exp(-dt / reconvergence_s)
+      (the onboard filter re-converges); the position error stays (no position aiding).
+
+    Position is the onboard dead reckoning: the truth plus the integral (trapezoid) of the
+    velocity error, so lat and lon drift consistently with u, v, w (heading and scale give
+    about 0.1-0.3 % of distance travelled while locked). Yaw carries dpsi; depth is the
+    pressure depth plus white noise.
     """
     idx = sample_indices(traj.t, rate_hz)
     n = len(idx)
+    t = traj.t[idx]
+    q_nb, v_n = traj.q_nb[idx], traj.v_n[idx]
+    dpsi = rng.normal(0.0, np.radians(errors.heading_sigma_deg))
+    scale = rng.normal(0.0, errors.dvl_scale_sigma)
+    b_b = rng.normal(0.0, errors.velocity_bias_sigma, 3)
+    w_b = rng.normal(0.0, errors.velocity_noise, (n, 3))
+    v_b = _nav_to_body(q_nb, v_n)
+    dv_lock = _rotate_z(_body_to_nav(q_nb, (1.0 + scale) * v_b + b_b), dpsi) - v_n
+
+    aided = _aided_at(t, dvl)
+    dv_n = dv_lock
+    if not aided.all():
+        if imu is None:
+            raise ValueError("navlog needs the IMU spec to model the no-lock spans")
+        prev = np.concatenate([[True], aided[:-1]])
+        anchor = _last_index(~aided & prev)  # first sample of the latest no-lock span
+        held = np.where(anchor[:, None] > 0, dv_lock[np.maximum(anchor - 1, 0)], 0.0)
+        free = held.copy()
+        free[:, :2] += _free_inertial_growth(t, anchor, float(traj.lat[0]), imu, rng)
+        relock = _last_index(aided & ~prev)
+        k = np.maximum(relock, 0)
+        decay = np.where(relock >= 0, np.exp(-(t - t[k]) / errors.reconvergence_s), 0.0)
+        recovering = dv_lock + (free[k] - dv_lock[k]) * decay[:, None]
+        dv_n = np.where(aided[:, None], recovering, free)
+    v_est_n = v_n + dv_n
+    # the onboard attitude is the truth turned by dpsi about down: C_bn_est = R_z(dpsi) C_bn
+    uvw = _nav_to_body(q_nb, _rotate_z(v_est_n, -dpsi)) + w_b
+    dv_log_n = _rotate_z(_body_to_nav(q_nb, uvw), dpsi) - v_n
+
     ned = _ned(traj, idx)
-    ned[:, :2] += rng.normal(0.0, sigma_position_m, (n, 2))
+    ned[1:, :2] += np.cumsum(0.5 * (dv_log_n[1:, :2] + dv_log_n[:-1, :2]) * np.diff(t)[:, None], 0)
     lat, lon, _ = _geodetic_deg(traj, ned)
-    att = np.degrees(_euler(traj.q_nb[idx])) + rng.normal(0.0, sigma_attitude_deg, (n, 3))
+    att = np.degrees(_euler(q_nb)) + rng.normal(0.0, sigma_attitude_deg, (n, 3))
+    att[:, 2] += np.degrees(dpsi)
     att[:, 2] = (att[:, 2] + 180.0) % 360.0 - 180.0
-    uvw = _nav_to_body(traj.q_nb[idx], traj.v_n[idx]) + rng.normal(
-        0.0, sigma_velocity_m_per_s, (n, 3)
-    )
     pqr = traj.omega_nb_b[idx] + rng.normal(0.0, sigma_rate_rad_per_s, (n, 3))
     return pd.DataFrame(
         {
-            "t": traj.t[idx],
+            "t": t,
             "lat": lat,
             "lon": lon,
             "depth": traj.depth[idx] + rng.normal(0.0, sigma_depth_m, n),
