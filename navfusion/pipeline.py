@@ -25,7 +25,7 @@ from navfusion.filter.initialization import initialize
 from navfusion.filter.mission_fit import fit_to_mission
 from navfusion.filter.noise import ProcessModel
 from navfusion.filter.smoother import apply_corrections, rts_segments
-from navfusion.filter.states import vehicle_current
+from navfusion.filter.states import grid_args, vehicle_current
 from navfusion.io import Mission, load_mission
 from navfusion.metrics import accuracy_report, currents_report
 from navfusion.solution import Solution, solution_frame
@@ -126,8 +126,7 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solut
     gates = []
     for aid in aids:
         g = getattr(config.aiding, aid.stream).gate
-        make_gate = getattr(aid, "make_gate", Gate)  # the ADCP gates each ensemble on its dof
-        gates.append(make_gate(g.probability, aid.dof, g.reacquire_after))
+        gates.append(Gate(g.probability, aid.dof, g.reacquire_after))
     accounts = {
         name: StreamAccount(len(df)) for name, df in mission.streams.items() if name not in NOT_READ
     }
@@ -140,7 +139,9 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solut
     monitor = CovarianceMonitor(layout.names, debug)
     fwd = ForwardPass(t, gyro, accel, init, model, layout.n, schedule, store_covariance=smooth,
                       monitor=monitor, restart=GapRestart(mission, config, t, accel))  # fmt: skip
-    reacquisitions = fwd.run(aids, gates, accounts, progress)
+    profile = config.states.current_profile
+    reacquisitions = fwd.run(aids, gates, accounts, progress,
+                             grid_args(profile.grid() if profile else None))  # fmt: skip
     for name in derived_sources(aids) & accounts.keys():  # read whole by the vehicle model
         accounts[name].used = accounts[name].rows
     k0_row = int(np.searchsorted(mission.get("imu")["t"].to_numpy(float), t[init.k0]))

@@ -80,7 +80,10 @@ def test_bins_are_selected_and_every_row_is_accounted():
     ])  # fmt: skip
     aid = AdcpAid(df, 0.05, 0.44, 2, 2, ("down",), 0.0, LAYOUT, GRID)
     # ensemble 0: range >= 0.44 and even bins -> bins 2, 4, 6 resolved; the 2 nearest used
-    assert aid.rows[0].tolist() == [2, 4] and aid.missing.tolist() == [False, True]
+    start, count = aid.spans[0]
+    ranges = aid.items[start : start + count, 3]  # bin range below the vehicle
+    np.testing.assert_allclose(ranges, [1.2, 2.2])  # bins 2 and 4
+    assert aid.missing.tolist() == [False, True]
     accounted = aid.samples.sum() + sum(aid.extra_refusals.values())
     assert accounted == len(df)
     assert aid.extra_refusals["missing_value"] + aid.samples[1] == 9

@@ -36,7 +36,7 @@ def test_jacobian_matches_numerical_derivative():
     nominal[layout.dvl_bias : layout.dvl_bias + 3] = [0.001, -0.0005, 0.0002]
     omega_meas = np.array([0.02, -0.03, 0.1])
     aid = DvlAid([0.0], np.zeros((1, 3)), 0.01, LEVER, 5.0, layout)
-    aid.z_b[0] = _true_reading(x_est, nominal, omega_meas, np.zeros(layout.n), layout)
+    aid.items[0, :3] = _true_reading(x_est, nominal, omega_meas, np.zeros(layout.n), layout)
     nu, H, R = aid.compute(0, 0.0, x_est, nominal, omega_meas - nominal[12:15])
     np.testing.assert_allclose(nu, 0.0, atol=1e-12)
     numeric = np.zeros_like(H)
@@ -55,7 +55,7 @@ def test_readings_are_taken_in_body_axes_and_speed_limit():
     layout = StateLayout.build(False, False, False)
     v_b = np.array([[0.0, 1.0, 0.0], [9.0, 0.0, 0.0], [np.nan, 0.1, 0.0]])
     aid = DvlAid([0.0, 0.2, 0.4], v_b, 0.01, (0, 0, 0), 5.0, layout)
-    np.testing.assert_allclose(aid.z_b[0], v_b[0])
+    np.testing.assert_allclose(aid.items[0, :3], v_b[0])
     assert aid.missing.tolist() == [False, False, True]
     x = state_from(0.5, 0.1, 0.0, np.array([0.0, 1.0, 0.0]), 0.0, 0.0, 0.0)
     assert aid.compute(1, 0.0, x, np.zeros(15), np.zeros(3)) == "out_of_range"

@@ -71,6 +71,19 @@ def test_current_fix_jacobian_matches_numerical_derivative():
     np.testing.assert_allclose(H, _numeric(aid, x, nominal), atol=1e-6)
 
 
+def test_current_fixes_wait_for_a_dvl_aided_navlog():
+    """Fixes more than max_lock_age after the DVL's last bottom lock are refused up
+    front: the navlog's velocity over ground is free-inertial there."""
+    t = np.arange(0.0, 100.0, 1.0)
+    table = pd.DataFrame({"t": t, "current_n": 0.1, "current_e": 0.0, "current_d": 0.0})
+    lock = np.r_[np.arange(0.0, 30.0, 0.2), np.arange(70.0, 100.0, 0.2)]  # none in 30-70 s
+    aid = CurrentFixAid("wvam", table, 0.05, 10.0, 0.0, LAYOUT, GRID, lock, 5.0)
+    refused = aid.t[aid.refused_rows["navlog_unaided"]]
+    assert refused.tolist() == [40.0, 50.0, 60.0]  # 30 s is 0.2 s after a lock
+    assert not hasattr(CurrentFixAid("wvam", table, 0.05, 10.0, 0.0, LAYOUT, GRID),
+                       "refused_rows")  # fmt: skip
+
+
 def _imu(n=4000, rate=100.0, q=0.02, r=-0.05, pitch_deg=10.0):
     pitch = np.radians(pitch_deg)
     t = np.arange(n) / rate
@@ -98,7 +111,7 @@ def test_calm_water_samples_follow_the_model():
                                        layout=LAYOUT, grid=GRID)  # fmt: skip
     assert abs(np.median(np.diff(aid.t)) - 0.5) < 1e-9
     trim = trim_velocity(params, inputs_row=np.array([700.0, 0, 0, 0, 0, 0]))
-    np.testing.assert_allclose(aid.nu_r_b, np.tile(trim, (len(aid.t), 1)), atol=1e-6)
+    np.testing.assert_allclose(aid.items[:, :3], np.tile(trim, (len(aid.t), 1)), atol=1e-6)
     assert 1.9 < trim[0] < 2.2  # Gavia's 2.04 m/s at 700 rpm
 
 

@@ -147,12 +147,12 @@ def test_compressed_measurement_gives_the_same_update_and_nis():
     nis = normalized_innovation_squared(nu, S)
     P_full = P.copy()
     dx = joseph_update(P_full, H, R, nu, S, PHt)
-    nu_c, H_c, R_c, residual = compress_measurement(nu, H, R)
+    nu_c, H_c, R_c, residual = compress_measurement(nu, H, np.diag(R).copy())
     assert len(nu_c) == 9
     S_c, PHt_c = innovation_covariance(P, H_c, R_c)
     assert normalized_innovation_squared(nu_c, S_c) + residual == pytest.approx(nis, rel=1e-9)
     P_c = P.copy()
     np.testing.assert_allclose(joseph_update(P_c, H_c, R_c, nu_c, S_c, PHt_c), dx, atol=1e-10)
     np.testing.assert_allclose(P_c, P_full, atol=1e-10)
-    R[0, 1] = R[1, 0] = 1e-4  # correlated noise is left alone
-    assert len(compress_measurement(nu, H, R)[0]) == m
+    H[:, :20] = 1.0  # as many live columns as rows: nothing to gain, left alone
+    assert len(compress_measurement(nu[:20], H[:20], np.diag(R)[:20].copy())[0]) == 20

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import navfusion.filter.forward as forward
+from navfusion.filter.config import load_filter
 from navfusion.filter.health import (
     ASYMMETRIC,
     NAN,
@@ -16,6 +17,7 @@ from navfusion.filter.health import (
     imu_gaps,
     long_missing_runs,
 )
+from navfusion.io import Mission
 from navfusion.pipeline import process
 from navfusion.sim.scenario import ScenarioSpec, load_scenario, simulate
 
@@ -93,49 +95,40 @@ def test_debug_mode_gives_the_same_solution(mission):
     assert normal.solution.equals(debug.solution)
 
 
-def _poison(monkeypatch, t_bad, spoil):
-    """Spoil P right after the first update at or after t_bad."""
-    real = forward.apply_update
-
-    def update(P, *args):
-        real(P, *args)
-        if update.t_valid >= t_bad and not update.done:
-            spoil(P)
-            update.done = True
-
-    update.done = False
-    real_update = forward.ForwardPass._update
-
-    def tracked(self, e, a, aid, gate, account, row, t_valid, reacq):
-        update.t_valid = t_valid
-        return real_update(self, e, a, aid, gate, account, row, t_valid, reacq)
-
-    monkeypatch.setattr(forward, "apply_update", update)
-    monkeypatch.setattr(forward.ForwardPass, "_update", tracked)
+def _absurd_depths(mission, t_bad, rows=40):
+    """The mission with depth readings of 1e200 m from t_bad: finite, so read and queued,
+    and squared past the float range by the filter."""
+    depth = mission.get("depth").copy()
+    bad = depth.index[depth["t"] >= t_bad][:rows]
+    depth.loc[bad, "depth"] = 1e200
+    return Mission(mission.settings, {**mission.streams, "depth": depth})
 
 
-def test_a_nan_covariance_stops_a_normal_run(mission, monkeypatch):
+@pytest.mark.parametrize("debug", [False, True])
+def test_a_covariance_gone_non_finite_stops_the_run_at_the_update(mission, debug):
+    """The gate refuses the absurd readings until re-acquisition inflates the depth
+    variance by the innovation's square, an infinity: the update after it is the first
+    non-finite covariance, and the run stops there with the stream and time named."""
     t_bad = float(mission.get("imu")["t"].iloc[0]) + 100.0
-
-    def spoil(P):
-        P[4, 4] = np.nan
-
-    _poison(monkeypatch, t_bad, spoil)
+    reacquire_after = load_filter("ins-dvl-usbl").aiding.depth.gate.reacquire_after
     with pytest.raises(CovarianceError, match="not finite") as err:
-        process(mission, filter="ins-dvl-usbl")
-    assert err.value.state == "vel_e"
-    assert t_bad <= err.value.t < t_bad + 0.2  # at the update itself
+        process(_absurd_depths(mission, t_bad), filter="ins-dvl-usbl", debug=debug)
+    assert err.value.step == "depth update"
+    assert t_bad <= err.value.t < t_bad + reacquire_after * 0.5 + 0.1  # depth at 2 Hz
 
 
-def test_an_indefinite_covariance_stops_a_debug_run_at_the_update(mission, monkeypatch):
-    t_bad = float(mission.get("imu")["t"].iloc[0]) + 100.0
+def test_a_debug_run_stops_on_an_indefinite_covariance(mission, monkeypatch):
+    """Debug mode checks definiteness: an initial covariance with a correlation of 1.5
+    (positive variances, indefinite) is refused at the first check."""
+    real_init = forward.ForwardPass.__init__
 
-    def spoil(P):
-        c = 1.5 * np.sqrt(P[3, 3] * P[4, 4])
-        P[3, 4] = P[4, 3] = c
+    def spoiled(self, *args, **kwargs):
+        real_init(self, *args, **kwargs)
+        c = 1.5 * np.sqrt(self.P[12, 12] * self.P[13, 13])  # gyro biases: no aid sees them
+        self.P[12, 13] = self.P[13, 12] = c
 
-    _poison(monkeypatch, t_bad, spoil)
+    monkeypatch.setattr(forward.ForwardPass, "__init__", spoiled)
     with pytest.raises(CovarianceError, match="positive definite") as err:
         process(mission, filter="ins-dvl-usbl", debug=True)
-    assert err.value.state == "vel_e" and err.value.step.endswith("update")
-    assert t_bad <= err.value.t < t_bad + 0.5
+    assert err.value.state == "bg_y"
+    assert err.value.t < float(mission.get("imu")["t"].iloc[0]) + 1.0

@@ -155,9 +155,14 @@ def _current_fix(method):
         table = motion_response_current(method, mission, vehicle_params(mission, config))
         if table is None or not len(table):
             return None
+        dvl = mission.get("dvl")
+        lock = None
+        if dvl is not None:
+            locked = dvl[["vx", "vy", "vz"]].notna().all(axis=1).to_numpy()
+            lock = dvl["t"].to_numpy(float)[locked]
         return CurrentFixAid(
             method, table, c.sigma, c.interval, mission.settings.datum.height, layout,
-            _grid(config),
+            _grid(config), lock, c.max_lock_age,
         )  # fmt: skip
 
     return build

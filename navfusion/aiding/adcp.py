@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 from numba import njit
-from scipy.stats import chi2
 
-from navfusion.aiding.base import Aid
-from navfusion.filter.gating import Gate
+from navfusion.aiding.base import ADCP, Aid
 from navfusion.filter.states import ProfileGrid, StateLayout, current_at, grid_args
 from navfusion.rotation import quat_to_dcm, skew
 
@@ -26,11 +22,12 @@ class AdcpAid(Aid):
         d/d dv_n = -C^T,  d/d psi = C^T [u_k x],  d/d(current, layers) = C^T dc/dx,
         d/d dD = C^T dc/dd (the bins move with the vehicle's depth).
     All resolved, selected bins of one ensemble form one update of 3 m rows, gated on the
-    chi-square quantile of its own 3 m dof (``EnsembleGate``). One aid row is one
+    chi-square quantile of its own 3 m dof. One aid row is one
     ensemble; ``samples`` says how many stream rows (bins) it stands for.
     """
 
     stream = "adcp"
+    kind = ADCP
 
     def __init__(self, df, sigma: float, min_range: float, stride: int, max_bins: int,
                  directions, datum_height: float, layout: StateLayout,
@@ -51,8 +48,8 @@ class AdcpAid(Aid):
         rank = np.arange(order.size) - np.searchsorted(ensemble[order], ensemble[order])
         use[order[rank >= max_bins * len(directions)]] = False
         idx = np.flatnonzero(use)
-        self.rows = np.split(idx, np.searchsorted(ensemble[idx], np.arange(1, len(t))))
-        counts = np.array([r.size for r in self.rows])
+        starts = np.searchsorted(ensemble[idx], np.arange(len(t)))
+        counts = np.diff(np.r_[starts, idx.size])
         values = np.where(counts > 0, 0.0, np.nan)[:, None]
         super().__init__(t, values, layout)
         # an ensemble without a used bin stands for its unresolved bins (missing_value)
@@ -62,10 +59,8 @@ class AdcpAid(Aid):
             "missing_value": int((~resolved).sum() - self.samples[counts == 0].sum()),
             "not_selected": int((resolved & ~use).sum()),
         }
-        self.vel, self.offset = vel, sign * rng
-        self.variance = sigma**2
-        self.datum_height = datum_height
-        self.augmented = layout.augmented
+        bins = np.c_[vel[idx], (sign * rng)[idx]]
+        self.pack(bins, sigma**2, datum_height, spans=np.c_[starts, counts])
         self.grid_args = grid_args(grid)
         self.reacquire = (
             slice(layout.current_profile, layout.current_profile + 2 * layout.n_layers)
@@ -74,15 +69,9 @@ class AdcpAid(Aid):
         )
         self.dof = 3
 
-    def make_gate(self, probability: float, dof: int, reacquire_after: int) -> EnsembleGate:
-        return EnsembleGate(probability, dof, reacquire_after, aid=self)
-
     def compute(self, i, dt, x_nav, nominal, omega_ib_b):
-        rows = self.rows[i]
-        self.dof = 3 * rows.size
-        nu, H = _water_track(self.vel[rows], self.offset[rows], x_nav, nominal, dt,
-                             self.datum_height, self.augmented, *self.grid_args)  # fmt: skip
-        return nu, H, np.eye(self.dof) * self.variance
+        self.dof = 3 * int(self.spans[i, 1])
+        return super().compute(i, dt, x_nav, nominal, omega_ib_b)
 
 
 @njit(cache=True)
@@ -108,18 +97,3 @@ def _water_track(vel_b, offset, x_nav, nominal, dt, datum_height, augmented, top
         H[r : r + 3, 6:9] = C_nb @ skew(u)
         H[r : r + 3, 2] += C_nb @ dc_dd
     return nu, H
-
-
-@dataclass
-class EnsembleGate(Gate):
-    """The chi-square gate of an ensemble: the quantile of the ensemble's own 3 m dof."""
-
-    aid: AdcpAid | None = None
-    quantiles: dict = field(default_factory=dict)
-
-    def check(self, nis: float) -> str:
-        dof = self.aid.dof
-        if dof not in self.quantiles:
-            self.quantiles[dof] = float(chi2.ppf(self.probability, dof))
-        self.threshold = self.quantiles[dof]
-        return super().check(nis)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from navfusion.aiding.base import Aid
+from navfusion.aiding.base import DEPTH, Aid
 from navfusion.filter.states import StateLayout
 
 
@@ -18,22 +18,10 @@ class DepthAid(Aid):
 
     stream = "depth"
     dof = 1
+    kind = DEPTH
     reacquire = slice(2, 3)
 
     def __init__(self, t, depth, sigma: float, datum_height: float, layout: StateLayout):
         depth = np.asarray(depth, dtype=float)
         super().__init__(t, depth[:, None], layout)
-        self.depth = depth
-        self.R = np.array([[sigma**2]])
-        self.datum_height = datum_height
-        self.H = self.jacobian()
-        self.H[0, 2] = 1.0
-        self.i_bias = layout.depth_bias
-        if self.i_bias >= 0:
-            self.H[0, self.i_bias] = 1.0
-
-    def compute(self, i, dt, x_nav, nominal, omega_ib_b):
-        predicted = self.datum_height - x_nav[2] + x_nav[5] * dt
-        if self.i_bias >= 0:
-            predicted += nominal[self.i_bias]
-        return np.array([self.depth[i] - predicted]), self.H, self.R
+        self.pack(depth, sigma**2, datum_height)

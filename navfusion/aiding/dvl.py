@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from navfusion.aiding.base import Aid
+from navfusion.aiding.base import DVL, Aid
 from navfusion.earth import omega_ie_n
 from navfusion.filter.states import VEL, StateLayout
 from navfusion.rotation import quat_to_dcm, skew
@@ -31,38 +31,14 @@ class DvlAid(Aid):
 
     stream = "dvl"
     dof = 3
+    kind = DVL
     reacquire = VEL
     missing_reason = "no_lock"  # the contract: an empty velocity means no bottom lock
 
     def __init__(self, t, v_b, sigma: float, lever_arm, max_speed: float, layout: StateLayout):
-        # C order: a Fortran-ordered table would make every row a strided view and make
-        # numba compile a second version of the model
-        v_b = np.ascontiguousarray(v_b, dtype=float)
+        v_b = np.asarray(v_b, dtype=float)
         super().__init__(t, v_b, layout)
-        self.z_b = v_b
-        self.lever_b = np.asarray(lever_arm, dtype=float)
-        self.lever_skew = skew(self.lever_b)
-        self.R = np.eye(3) * sigma**2
-        self.max_speed = max_speed
-
-    def compute(self, i, dt, x_nav, nominal, omega_ib_b):
-        z = self.z_b[i]
-        if z @ z > self.max_speed**2:
-            return "out_of_range"
-        lay = self.layout
-        nu, H = _bottom_track(
-            z,
-            x_nav,
-            nominal,
-            omega_ib_b,
-            self.lever_b,
-            self.lever_skew,
-            lay.n,
-            lay.dvl_scale,
-            lay.dvl_misalignment,
-            lay.dvl_bias,
-        )
-        return nu, H, self.R
+        self.pack(v_b, *np.asarray(lever_arm, dtype=float), sigma**2, max_speed)
 
 
 @njit(cache=True)

@@ -22,11 +22,5 @@ class GnssAid(PositionFixAid):
         datum_height: float,
         layout: StateLayout,
     ):
-        super().__init__(t, lat_deg, lon_deg, sigma_h, default_sigma, layout)
-        self.max_depth = max_depth
-        self.datum_height = datum_height
-
-    def compute(self, i, dt, x_nav, nominal, omega_ib_b):
-        if self.datum_height - x_nav[2] > self.max_depth:
-            return "submerged"
-        return super().compute(i, dt, x_nav, nominal, omega_ib_b)
+        super().__init__(t, lat_deg, lon_deg, sigma_h, default_sigma, layout, max_depth,
+                         datum_height)  # fmt: skip

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from navfusion.aiding.base import Aid
+from navfusion.aiding.base import MODEL_VELOCITY, Aid
 from navfusion.filter.states import ProfileGrid, StateLayout, current_at, grid_args
 from navfusion.model import (
     ThreeDofParams,
@@ -92,16 +92,14 @@ class ModelVelocityAid(Aid):
 
     stream = "model_velocity"
     dof = 3
+    kind = MODEL_VELOCITY
     reacquire = slice(3, 6)
 
     def __init__(self, t, nu_r_b, sigma: float, datum_height: float, layout: StateLayout,
                  grid: ProfileGrid | None):  # fmt: skip
         nu_r_b = np.asarray(nu_r_b, dtype=float)
         super().__init__(t, nu_r_b, layout)
-        self.nu_r_b = nu_r_b
-        self.R = np.eye(3) * sigma**2
-        self.datum_height = datum_height
-        self.augmented = layout.augmented
+        self.pack(nu_r_b, sigma**2, datum_height)
         self.grid_args = grid_args(grid)
         self.samples = np.ones(len(self.t), np.int64)
 
@@ -113,12 +111,6 @@ class ModelVelocityAid(Aid):
         ts = np.arange(t[0], t[-1], 1.0 / rate)
         nu = np.column_stack([np.interp(ts, t, x) for x in (u, v, w)])
         return cls(ts, nu, **kwargs)
-
-    def compute(self, i, dt, x_nav, nominal, omega_ib_b):
-        depth = self.datum_height - x_nav[2] + x_nav[5] * dt
-        nu, H = _through_water(self.nu_r_b[i], x_nav, nominal, depth, self.augmented,
-                               *self.grid_args)  # fmt: skip
-        return nu, H, self.R
 
 
 @njit(cache=True)

@@ -84,10 +84,18 @@ class ModelVelocityConfig(AidConfig):
 
 class CurrentFixConfig(AidConfig):
     """A motion-response current (WVAM or observer) as a measurement of the current
-    states: one sample every ``interval`` [s] with ``sigma`` [m/s] per NED axis."""
+    states: one sample every ``interval`` [s] with ``sigma`` [m/s] per NED axis.
+
+    Both methods subtract a velocity through water from the navlog's velocity over
+    ground, which the vehicle's own navigation measured with the same DVL: while the DVL
+    has no bottom lock that navigation is free-inertial and its velocity error passes
+    whole into the current. A sample is fused only when the mission's DVL had lock
+    within ``max_lock_age`` [s] before it (refused ``navlog_unaided`` otherwise; None
+    fuses every sample, e.g. when the navlog is aided by something else)."""
 
     sigma: Positive = 0.05
     interval: Positive = 10.0
+    max_lock_age: Positive | None = 5.0
 
 
 class AidingConfig(_Strict):

@@ -19,7 +19,6 @@ from navfusion.rotation import quat_multiply, quat_normalize, rotvec_to_quat
 MAX_SUBSTEP = 1.0  # s: longer intervals are split so the series below stays short
 MIN_TERMS = 4  # the longest chain of F (position <- gyro bias) has length 3
 MAX_TERMS = 20
-COMPRESS_ROWS = 6  # taller measurements (ADCP ensembles) are compressed before the update
 TOLERANCE = 1e-17
 
 
@@ -200,22 +199,19 @@ def normalized_innovation_squared(nu: np.ndarray, S: np.ndarray) -> float:
 
 
 @njit(cache=True)
-def compress_measurement(nu: np.ndarray, H: np.ndarray, R: np.ndarray):
-    """A tall measurement with diagonal R reduced to as many rows as H has live columns.
+def compress_measurement(nu: np.ndarray, H: np.ndarray, variance: np.ndarray):
+    """A tall measurement with independent noises (variances ``variance``) reduced to as
+    many rows as H has live columns.
 
     Whitened (z = R^-1/2 nu, A = R^-1/2 H) and factored A = Q1 R1 on the columns H
     touches, the update from (Q1^T z, R1, I) equals the update from (nu, H, R): both
     give the same H^T R^-1 H and H^T R^-1 nu (measurement compression, e.g. an ADCP
     ensemble of 60 rows seeing 15 states). The part of z outside the range of A is
     state-independent: NIS = NIS(compressed) + |z|^2 - |Q1^T z|^2 exactly, returned as
-    the second term so the gate keeps the full measurement's dof.
-    Returns (nu_c, H_c, R_c, residual), or the inputs and 0 when nothing is gained.
+    ``residual`` so the gate keeps the full measurement's dof.
+    Returns (nu_c, H_c, R_c, residual); (nu, H, R, 0) when nothing is gained.
     """
     m, n = H.shape
-    for i in range(m):
-        for j in range(m):
-            if i != j and R[i, j] != 0.0:
-                return nu, H, R, 0.0  # correlated noise: keep the measurement as it is
     live = np.zeros(n, np.bool_)
     for i in range(m):
         for j in range(n):
@@ -224,11 +220,11 @@ def compress_measurement(nu: np.ndarray, H: np.ndarray, R: np.ndarray):
     cols = np.flatnonzero(live)
     c = cols.shape[0]
     if c >= m:
-        return nu, H, R, 0.0
+        return nu, H, np.diag(variance), 0.0
     A = np.empty((m, c))
     z = np.empty(m)
     for i in range(m):
-        w = 1.0 / np.sqrt(R[i, i])
+        w = 1.0 / np.sqrt(variance[i])
         z[i] = nu[i] * w
         for a in range(c):
             A[i, a] = H[i, cols[a]] * w
@@ -250,26 +246,40 @@ def joseph_update(
 
     P(+) = (I - K H) P (I - K H)^T + K R K^T (Joseph form, Groves section 3.3), evaluated
     without n x n x n products: with A = I - K H, A P = P - K (P H^T)^T and
-    (A P) A^T = A P - (A P H^T) K^T.
+    (A P) A^T = A P - (A P H^T) K^T; loops over one n x n work array, O(n^2 m), since
+    the n x n temporaries of the matrix expressions cost more than the arithmetic.
     """
-    K = np.linalg.solve(S, PHt.T).T
-    AP = P - K @ PHt.T
-    APHt = AP @ H.T
-    out = AP - APHt @ K.T + K @ R @ K.T
-    P[:, :] = 0.5 * (out + out.T)
+    n, m = PHt.shape
+    K = np.linalg.solve(S, np.ascontiguousarray(PHt.T)).T.copy()
+    KR = K @ R
+    AP = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            acc = P[i, j]
+            for a in range(m):
+                acc -= K[i, a] * PHt[j, a]
+            AP[i, j] = acc
+    APHt = AP @ np.ascontiguousarray(H.T)
+    for i in range(n):
+        for j in range(n):
+            acc = AP[i, j]
+            for a in range(m):
+                acc += KR[i, a] * K[j, a] - APHt[i, a] * K[j, a]
+            AP[i, j] = acc
+    for i in range(n):
+        for j in range(i, n):
+            v = 0.5 * (AP[i, j] + AP[j, i])
+            P[i, j] = v
+            P[j, i] = v
     return K @ nu
 
 
 @njit(cache=True)
 def gate_statistics(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
     """What the gate and the update need of one measurement, in one compiled call:
-    (nu, H, R) compressed when taller than COMPRESS_ROWS (compress_measurement), S and
-    P H^T (innovation_covariance) and the NIS of the full measurement."""
-    residual = 0.0
-    if nu.shape[0] > COMPRESS_ROWS:
-        nu, H, R, residual = compress_measurement(nu, H, R)
+    S and P H^T (innovation_covariance) and the NIS."""
     S, PHt = innovation_covariance(P, H, R)
-    return nu, H, R, S, PHt, normalized_innovation_squared(nu, S) + residual
+    return S, PHt, normalized_innovation_squared(nu, S)
 
 
 @njit(cache=True)

@@ -3,8 +3,9 @@
 The filter stands on a grid of covariance epochs (IMU rows): every row at which a
 measurement is valid, every row that starts a new covariance interval, every output tick.
 Between epochs the strapdown and the covariance propagation run compiled
-(navfusion.filter.eskf.advance). At an epoch the aids' measurements are processed one by
-one strictly in order of their time of validity: post-processing has every sample, so
+(navfusion.filter.eskf.advance), and so does the fusion (navfusion.filter.loop.fuse). At
+an epoch the aids' measurements are processed one by one strictly in order of their
+time of validity: post-processing has every sample, so
 sorting the queue by ``t`` is legitimate, and a late-arriving USBL fix is fused at its
 ping time, never at its arrival. A measurement valid between IMU rows k and k+1 is taken
 at row k with its prediction extrapolated over t - t_k (less than one IMU interval).
@@ -15,20 +16,25 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.stats import chi2
 
-from navfusion.filter.eskf import (
-    advance,
-    apply_update,
-    gate_statistics,
-    innovation_covariance,
-    store_epoch,
+from navfusion.aiding.adcp import AdcpAid
+from navfusion.aiding.base import ITEM_WIDTH, PARAMS_WIDTH, REASONS
+from navfusion.filter.eskf import advance, store_epoch
+from navfusion.filter.health import (
+    PROBLEMS,
+    CovarianceError,
+    CovarianceMonitor,
+    imu_gaps,
+    in_imu_gap,
+    restart_covariance,
 )
-from navfusion.filter.gating import REACQUIRE, REFUSE, Gate, StreamAccount, inflate
-from navfusion.filter.health import CovarianceMonitor, imu_gaps, in_imu_gap, restart_covariance
 from navfusion.filter.initialization import InitialState
+from navfusion.filter.loop import GATED, NOT_RUN, PROPAGATION, USED, fuse
 from navfusion.filter.noise import ProcessModel
 
 PROGRESS_MIN_GROUPS = 1000  # runs shorter than this finish before a bar is worth drawing
+CHUNK_GROUPS = 5000  # groups per compiled call: the progress bar moves between calls
 
 
 TICK_TOLERANCE = 1e-6  # s: t[k0] + j * interval computed in floating point misses rows by ulps
@@ -63,7 +69,8 @@ class Schedule:
         """Queue the usable rows of every aid and lay the epochs.
 
         Rows with a missing value are refused with the aid's ``missing_reason``
-        (``missing_value``; ``no_lock`` for the DVL); rows before the initial
+        (``missing_value``; ``no_lock`` for the DVL), rows an aid's ``refused_rows``
+        marks with that reason (``navlog_unaided``); rows before the initial
         epoch or after the last IMU sample are counted ``outside_span``; rows valid inside
         an IMU clock gap are refused ``imu_gap``.
         """
@@ -79,7 +86,11 @@ class Schedule:
             for reason, count in getattr(aid, "extra_refusals", {}).items():
                 acc.refuse(reason, count)  # stream rows no aid row stands for
             acc.outside_span = int(w[~aid.missing & ~inside].sum())
-            rows = np.flatnonzero(~aid.missing & inside)
+            usable = ~aid.missing & inside
+            for reason, mask in getattr(aid, "refused_rows", {}).items():
+                acc.refuse(reason, int(w[mask & usable].sum()))  # known unusable up front
+                usable &= ~mask
+            rows = np.flatnonzero(usable)
             in_gap = in_imu_gap(t_imu, gaps, aid.t[rows])
             acc.refuse("imu_gap", int(w[rows[in_gap]].sum()))
             rows = rows[~in_gap]
@@ -121,13 +132,12 @@ class Schedule:
         return np.unique(np.r_[0, E - 1, self.epoch, np.flatnonzero(self.output),
                                self.restarts - 1, self.restarts]).astype(np.int64)  # fmt: skip
 
-    def groups(self):
-        """(epoch, first, end) of each run of queued measurements sharing an epoch."""
-        if not len(self.epoch):
-            return []
-        starts = np.flatnonzero(np.r_[True, np.diff(self.epoch) != 0])
-        ends = np.r_[starts[1:], len(self.epoch)]
-        return [(int(self.epoch[s]), int(s), int(e)) for s, e in zip(starts, ends, strict=True)]
+    def group_arrays(self):
+        """(epoch, first, end) arrays: each run of queued measurements sharing an epoch."""
+        starts = np.flatnonzero(np.r_[True, np.diff(self.epoch) != 0]) if len(self.epoch) else []
+        starts = np.asarray(starts, np.int64)
+        ends = np.r_[starts[1:], len(self.epoch)].astype(np.int64)
+        return self.epoch[starts].astype(np.int64), starts, ends
 
 
 class ForwardPass:
@@ -213,71 +223,121 @@ class ForwardPass:
         restart_covariance(self.P, sigma)
         self._store(g)
 
-    def _update(self, e: int, a: int, aid, gate: Gate, account: StreamAccount, row: int,
-                t_valid: float, reacquisitions: dict) -> None:  # fmt: skip
-        """Gate and apply one measurement at epoch e; count what happened to it."""
-        k = self.schedule.epoch_index[e]
-        x_nav = self.X_e[e]
-        result = aid.compute(row, t_valid - self.t[k], x_nav, self.nominal, self.omega_e[e])
-        w = int(aid.samples[row]) if hasattr(aid, "samples") else 1
-        if isinstance(result, str):
-            account.refuse(result, w)
-            return
-        nu_raw, H, R = result
-        nu, H, R, S, PHt, nis = gate_statistics(self.P, H, R, nu_raw)
-        verdict = gate.check(nis)
-        self.decisions.append((t_valid, a, nis, verdict != REFUSE, len(nu_raw), gate.threshold))
-        if verdict == REFUSE:
-            account.refuse("gate", w)
-            return
-        if verdict == REACQUIRE:
-            inflate(self.P, aid.reacquire, nu_raw)
-            S, PHt = innovation_covariance(self.P, H, R)
-            reacquisitions[aid.stream] += 1
-        apply_update(self.P, H, R, nu, S, PHt, x_nav, self.nominal, self.corrections[e])
-        self.monitor.check(self.P, t_valid, f"{aid.stream} update")
-        self.updated[e] = True
-        account.used += w
+    def run(self, aids, gates, accounts: dict, progress: bool = False,
+            grid_args=(0.0, 1.0)) -> dict:  # fmt: skip
+        """Filter to the last IMU sample; returns the re-acquisition count per stream.
 
-    def run(self, aids, gates, accounts: dict, progress: bool = False) -> dict:
-        """Filter to the last IMU sample; returns the re-acquisition count per stream."""
+        The groups run compiled (navfusion.filter.loop.fuse) in chunks; Python steps in
+        between chunks for IMU-gap restarts and the progress bar, and afterwards for the
+        accounting. ``grid_args`` is the current profile's (top, thickness).
+        """
         s = self.schedule
-        reacquisitions = {a.stream: 0 for a in aids}
-        groups = s.groups()
-        bar = None
-        if progress and len(groups) >= PROGRESS_MIN_GROUPS:
-            from rich.progress import Progress
-
-            bar = Progress(transient=True)
-            bar.start()
-            task = bar.add_task("filtering", total=len(groups))
+        M = len(s.t)
+        pack = _pack(aids)
+        dof = np.array([aid.dof for aid in aids], np.int64)[s.aid] if M else np.zeros(0, int)
+        for a, aid in enumerate(aids):
+            if isinstance(aid, AdcpAid):  # an ensemble's dof is 3 per bin
+                rows = s.aid == a
+                dof[rows] = 3 * aid.spans[s.row[rows], 1]
+        threshold = np.empty(M)
+        for a, gate in enumerate(gates):
+            rows = s.aid == a
+            threshold[rows] = chi2.ppf(gate.probability, dof[rows])
+        self.code = np.full(M, NOT_RUN, np.int64)
+        self.nis = np.full(M, np.nan)
+        reacquired = np.zeros(M, bool)
+        consecutive = np.zeros(len(aids), np.int64)
+        reacquire_after = np.array([g.reacquire_after for g in gates], np.int64)
+        g_epoch, g_first, g_end = s.group_arrays()
+        G = len(g_epoch)
+        cuts = np.r_[0, np.searchsorted(g_epoch, s.restarts), np.arange(0, G, CHUNK_GROUPS), G]
+        cuts = np.unique(np.clip(cuts, 0, G))
+        indices = aids[0].layout.measurement_indices if aids else np.zeros(5, np.int64)
+        bar = _progress(progress and G >= PROGRESS_MIN_GROUPS, G)
         e_prev = 0
-        for g, (e, first, end) in enumerate(groups):
-            self._advance(e_prev, e)
-            for j in range(first, end):
-                a = s.aid[j]
-                self._update(e, a, aids[a], gates[a], accounts[aids[a].stream], s.row[j], s.t[j],
-                             reacquisitions)  # fmt: skip
-            self._store(e)
-            e_prev = e
-            if bar is not None and g % 500 == 0:
-                bar.update(task, completed=g)
+        for g0, g1 in zip(cuts[:-1], cuts[1:], strict=True):
+            self._advance(e_prev, g_epoch[g0])
+            _, e_prev, fail_j, problem, state, epoch = fuse(
+                g0, g1, g_epoch[g0], g_epoch, g_first, g_end,
+                self.X_e, self.means, self.omega_e, self.t, self.gyro, self.accel,
+                s.epoch_index, self.P, self.nominal, self.model.q, self.model.augmented,
+                self.model.tau, self.variances, self.nominal_store, self.P_store, self.slot,
+                self.corrections, self.updated, s.aid, s.row, s.t, threshold, *pack,
+                reacquire_after, consecutive, indices, *grid_args, self.monitor.debug,
+                self.code, self.nis, reacquired,
+            )  # fmt: skip
+            if fail_j != -1:
+                self._fail(fail_j, problem, state, epoch, aids)
+            if bar is not None:
+                bar[0].update(bar[1], completed=g1)
         self._advance(e_prev, len(s.epoch_index) - 1)
         if bar is not None:
-            bar.stop()
+            bar[0].stop()
+        self.dof, self.threshold = dof, threshold
+        return self._account(aids, accounts, reacquired)
+
+    def _fail(self, j: int, problem: int, state: int, epoch: int, aids) -> None:
+        if j == PROPAGATION:
+            t, step = self.t[self.schedule.epoch_index[epoch]], "propagation"
+        else:
+            t, step = self.schedule.t[j], f"{aids[self.schedule.aid[j]].stream} update"
+        raise CovarianceError(t, self.monitor.names[state], PROBLEMS[problem], step)
+
+    def _account(self, aids, accounts: dict, reacquired: np.ndarray) -> dict:
+        """Count every queued measurement's outcome, weighted by the stream rows it
+        stands for; returns the re-acquisitions per stream."""
+        s = self.schedule
+        reacquisitions = {a.stream: 0 for a in aids}
+        for a, aid in enumerate(aids):
+            rows = s.aid == a
+            code = self.code[rows]
+            w = aid.samples[s.row[rows]] if hasattr(aid, "samples") else np.ones(code.size, int)
+            account = accounts[aid.stream]
+            account.used += int(w[code == USED].sum())
+            account.refuse("gate", int(w[code == GATED].sum()))
+            for c, reason in REASONS.items():
+                account.refuse(reason, int(w[code == c].sum()))
+            reacquisitions[aid.stream] += int(reacquired[rows].sum())
         return reacquisitions
 
     def innovations(self, aids, gates):
         """The gate's record: t, stream, nis, dof, threshold, accepted per gated measurement."""
         import pandas as pd
 
-        rec = np.array(self.decisions, dtype=float).reshape(-1, 6)
-        a = rec[:, 1].astype(np.int64)
+        s = self.schedule
+        gated = (self.code == USED) | (self.code == GATED)
+        streams = np.array([aid.stream for aid in aids], dtype=object)
         return pd.DataFrame({
-            "t": rec[:, 0],
-            "stream": np.array([aid.stream for aid in aids], dtype=object)[a],
-            "nis": rec[:, 2],
-            "dof": rec[:, 4].astype(np.int64),
-            "threshold": rec[:, 5],
-            "accepted": rec[:, 3].astype(bool),
+            "t": s.t[gated],
+            "stream": streams[s.aid[gated]],
+            "nis": self.nis[gated],
+            "dof": self.dof[gated],
+            "threshold": self.threshold[gated],
+            "accepted": self.code[gated] == USED,
         })  # fmt: skip
+
+
+def _pack(aids):
+    """The aids' packed models side by side: kinds, items, item starts, spans, span
+    starts, params and the re-acquisition slices (navfusion.aiding.base)."""
+    if not aids:
+        empty = np.zeros(0, np.int64)
+        return (empty, np.zeros((0, ITEM_WIDTH)), empty, np.zeros((0, 2), np.int64), empty,
+                np.zeros((0, PARAMS_WIDTH)), np.zeros((0, 2), np.int64))  # fmt: skip
+    kinds = np.array([a.kind for a in aids], np.int64)
+    item_start = np.cumsum([0] + [len(a.items) for a in aids[:-1]]).astype(np.int64)
+    span_start = np.cumsum([0] + [len(a.spans) for a in aids[:-1]]).astype(np.int64)
+    reacq = np.array([[a.reacquire.start, a.reacquire.stop] for a in aids], np.int64)
+    return (kinds, np.concatenate([a.items for a in aids]), item_start,
+            np.concatenate([a.spans for a in aids]), span_start,
+            np.stack([a.params for a in aids]), reacq)  # fmt: skip
+
+
+def _progress(show: bool, total: int):
+    if not show:
+        return None
+    from rich.progress import Progress
+
+    bar = Progress(transient=True)
+    bar.start()
+    return bar, bar.add_task("filtering", total=total)

@@ -26,7 +26,7 @@ GAP_RATE = 0.2  # rad/s: bound on its turn rate (11 deg/s)
 SYMMETRY_TOLERANCE = 1e-9  # of sqrt(P_ii P_jj)
 
 NAN, ASYMMETRIC, NOT_POSITIVE = 1, 2, 3
-_PROBLEMS = {
+PROBLEMS = {
     NAN: "is not finite",
     ASYMMETRIC: "is not symmetric",
     NOT_POSITIVE: "is not positive definite",
@@ -112,14 +112,14 @@ class CovarianceMonitor:
             i = first_non_finite(P)
             problem = NAN if i >= 0 else 0
         if problem:
-            raise CovarianceError(t, self.names[i], _PROBLEMS[problem], step)
+            raise CovarianceError(t, self.names[i], PROBLEMS[problem], step)
 
     def check_variances(self, var: np.ndarray, t: np.ndarray, step: str) -> None:
         """Per-epoch variances (E, n), e.g. the smoother's: finite and positive."""
         bad = ~np.isfinite(var) | (var <= 0.0) if self.debug else ~np.isfinite(var)
         if bad.any():
             e, i = np.argwhere(bad)[0]
-            what = _PROBLEMS[NAN] if not np.isfinite(var[e, i]) else _PROBLEMS[NOT_POSITIVE]
+            what = PROBLEMS[NAN] if not np.isfinite(var[e, i]) else PROBLEMS[NOT_POSITIVE]
             raise CovarianceError(t[e], self.names[i], what, step)
 
 

@@ -97,6 +97,13 @@ class StateLayout:
                          self.current_profile, self.n_layers], np.int64)  # fmt: skip
 
     @property
+    def measurement_indices(self) -> np.ndarray:
+        """(n, dvl_scale, dvl_misalignment, dvl_bias, depth_bias): what the compiled
+        measurement models read (navfusion.aiding.kernels)."""
+        return np.array([self.n, self.dvl_scale, self.dvl_misalignment, self.dvl_bias,
+                         self.depth_bias], np.int64)  # fmt: skip
+
+    @property
     def has_current(self) -> bool:
         """The filter estimates the water current (at the vehicle, in layers, or both)."""
         return self.current != ABSENT or self.current_profile != ABSENT
