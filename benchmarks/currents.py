@@ -8,7 +8,8 @@
 - midwater: drift over the dvl_no_lock dropout of midwater-dvl-loss (accumulated inside
   the window, navfusion.metrics.accuracy_report) for full, full without the navlog-derived
   WVAM/observer currents, ins-dvl, model aid without current states and ins-depth,
-  forward and smoothed.
+  forward and smoothed, and what limits the forward figure: the integrated turbulence of
+  the current's depth-uniform part, and full on the same descent without it.
 - tactical: the same window of midwater-dvl-loss-tactical with full.
 - rls: RLS over the first DVL-locked minutes of tamar-runs against the batch least-squares
   values of the same data, with the identification error.
@@ -37,7 +38,7 @@ from navfusion.filter.config import load_filter, parse_filter  # noqa: E402
 from navfusion.metrics import current_errors  # noqa: E402
 from navfusion.model import least_squares_fit, output_floor, settling_time  # noqa: E402
 from navfusion.pipeline import process  # noqa: E402
-from navfusion.sim.scenario import simulate  # noqa: E402
+from navfusion.sim.scenario import ScenarioSpec, load_scenario, simulate  # noqa: E402
 
 PAPERS = (
     "papers: WVAM SE 0.068 / 0.017 / 0.045 m/s (body x, y, z; WVAM paper Table 1), "
@@ -126,6 +127,44 @@ def midwater(out: dict, scenario: str, filters: dict) -> None:
     out[scenario] = rows
 
 
+def integrated_gauss_markov_sigma(sigma: float, tau: float, duration: float) -> float:
+    """One-sigma of the integral over ``duration`` of a first-order Gauss-Markov process
+    (steady-state ``sigma``, correlation time ``tau``): sqrt(2 sigma^2 tau (T - tau (1 -
+    exp(-T / tau)))), the position error a velocity error of that kind integrates to."""
+    T = duration
+    return float(np.sqrt(2.0 * sigma**2 * tau * (T - tau * (1.0 - np.exp(-T / tau)))))
+
+
+def midwater_limit(out: dict, scenario: str) -> None:
+    """What bounds the forward drift: the part of the current uniform in depth is seen by
+    neither the ADCP (water relative to the vehicle) nor the model (vehicle relative to
+    the water), so its turbulence integrates into position unobserved (the integrated
+    Gauss-Markov sigma over the unaided part of the window, after the surface GNSS);
+    and ``full`` on the same descent with that turbulence switched off."""
+    spec, _ = load_scenario(scenario)
+    data = spec.model_dump()
+    sigma = np.asarray(data["current"]["turbulence_sigma"], float)
+    tau = float(data["current"]["turbulence_tau"])
+    surface = float(data["plan"][0]["duration"])
+    mission = simulate(scenario)
+    w = window_drift(process(mission, "full"))
+    unaided = w["t_end"] - w["t_start"] - surface
+    per_axis = [integrated_gauss_markov_sigma(s, tau, unaided) for s in sigma[:2]]
+    bound = 100.0 * float(np.hypot(*per_axis)) / w["distance_m"]
+    data["current"]["turbulence_sigma"] = [0.0, 0.0, 0.0]
+    calm = window_drift(process(simulate(ScenarioSpec.model_validate(data)), "full"))
+    print(
+        f"  limit: turbulence {sigma[0]:.3f} m/s over {tau:.0f} s uniform in depth, "
+        f"integrated over {unaided:.0f} s unaided, is {bound:.2f} %DT (1 sigma, horizontal)"
+    )
+    print(f"  full forward on the same descent without that turbulence: "
+          f"{calm['final_pct_dt']:.2f} %DT (with it: {w['final_pct_dt']:.2f})")  # fmt: skip
+    out[f"{scenario} limit"] = {
+        "turbulence_bound_pct_dt": bound,
+        "full_forward_without_turbulence": calm["final_pct_dt"],
+    }
+
+
 def rls(out: dict, minutes: float = 5.0) -> None:
     mission = simulate("tamar-runs")
     config = load_filter("full")
@@ -173,6 +212,7 @@ def main() -> None:
             "model aid, no current states": variant("model-aided", ["states.current"]),
             "ins-depth": load_filter("ins-depth"),
         })  # fmt: skip
+        midwater_limit(out, "midwater-dvl-loss")
     if "tactical" in args.part:
         midwater(out, "midwater-dvl-loss-tactical", {
             "full": load_filter("full"),

@@ -72,14 +72,17 @@ def test_current_fix_jacobian_matches_numerical_derivative():
 
 
 def test_current_fixes_wait_for_a_dvl_aided_navlog():
-    """Fixes more than max_lock_age after the DVL's last bottom lock are refused up
-    front: the navlog's velocity over ground is free-inertial there."""
-    t = np.arange(0.0, 100.0, 1.0)
+    """Fixes outside a settled run of bottom lock are refused up front: the navlog's
+    velocity over ground is free-inertial there, and re-converging just after re-lock."""
+    t = np.arange(0.0, 150.0, 1.0)
     table = pd.DataFrame({"t": t, "current_n": 0.1, "current_e": 0.0, "current_d": 0.0})
-    lock = np.r_[np.arange(0.0, 30.0, 0.2), np.arange(70.0, 100.0, 0.2)]  # none in 30-70 s
+    lock = np.r_[np.arange(0.0, 30.0, 0.2), np.arange(70.0, 150.0, 0.2)]  # none in 30-70 s
     aid = CurrentFixAid("wvam", table, 0.05, 10.0, 0.0, LAYOUT, GRID, lock, 5.0)
     refused = aid.t[aid.refused_rows["navlog_unaided"]]
     assert refused.tolist() == [40.0, 50.0, 60.0]  # 30 s is 0.2 s after a lock
+    settled = CurrentFixAid("wvam", table, 0.05, 10.0, 0.0, LAYOUT, GRID, lock, 5.0, 20.0)
+    refused = settled.t[settled.refused_rows["navlog_unaided"]]
+    assert refused.tolist() == [0.0, 10.0, 40.0, 50.0, 60.0, 70.0, 80.0]
     assert not hasattr(CurrentFixAid("wvam", table, 0.05, 10.0, 0.0, LAYOUT, GRID),
                        "refused_rows")  # fmt: skip
 

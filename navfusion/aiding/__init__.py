@@ -162,7 +162,7 @@ def _current_fix(method):
             lock = dvl["t"].to_numpy(float)[locked]
         return CurrentFixAid(
             method, table, c.sigma, c.interval, mission.settings.datum.height, layout,
-            _grid(config), lock, c.max_lock_age,
+            _grid(config), lock, c.max_lock_age, c.lock_settle_time,
         )  # fmt: skip
 
     return build

@@ -19,7 +19,7 @@ class CurrentFixAid(Aid):
     vehicle's depth d; H = dc/dx on the current and layer states, dc/dd on dD.
     ``method`` names the estimator (the stream this aid reports as); ``table`` keeps the
     estimator's whole output for currents.csv. With ``lock_times`` (the DVL's bottom-lock
-    samples) a sample more than ``max_lock_age`` s after the last lock is refused
+    samples) a sample outside a run of lock settled for ``lock_settle_time`` s is refused
     ``navlog_unaided`` (navfusion.filter.config.CurrentFixConfig).
     """
 
@@ -28,8 +28,8 @@ class CurrentFixAid(Aid):
 
     def __init__(self, method: str, table: pd.DataFrame, sigma: float, interval: float,
                  datum_height: float, layout: StateLayout, grid: ProfileGrid | None,
-                 lock_times: np.ndarray | None = None,
-                 max_lock_age: float | None = None):  # fmt: skip
+                 lock_times: np.ndarray | None = None, max_lock_age: float | None = None,
+                 lock_settle_time: float = 0.0):  # fmt: skip
         self.stream = method
         self.table = table[["t", *COLUMNS]].assign(method=method)
         t_all = table["t"].to_numpy(float)
@@ -37,9 +37,8 @@ class CurrentFixAid(Aid):
         values = table[COLUMNS].to_numpy(float)[picks]
         super().__init__(t_all[picks], values, layout)
         if lock_times is not None and max_lock_age is not None:
-            last = np.searchsorted(lock_times, self.t, side="right") - 1
-            age = self.t - np.r_[lock_times, np.nan][np.where(last < 0, -1, last)]
-            self.refused_rows = {"navlog_unaided": ~(age <= max_lock_age)}  # NaN: never locked
+            aided = _in_settled_lock(self.t, lock_times, max_lock_age, lock_settle_time)
+            self.refused_rows = {"navlog_unaided": ~aided}
         self.pack(values, sigma**2, datum_height)
         self.grid_args = grid_args(grid)
         self.samples = np.ones(len(self.t), np.int64)
@@ -48,3 +47,16 @@ class CurrentFixAid(Aid):
             if layout.current >= 0
             else slice(layout.current_profile, layout.current_profile + 2 * layout.n_layers)
         )
+
+
+def _in_settled_lock(t, lock_times, max_lock_age: float, settle: float) -> np.ndarray:
+    """Times inside a run of lock samples (no gap over max_lock_age, extending
+    max_lock_age past its last sample) begun at least ``settle`` s before."""
+    if not len(lock_times):
+        return np.zeros(len(t), bool)
+    breaks = np.flatnonzero(np.diff(lock_times) > max_lock_age)
+    starts = lock_times[np.r_[0, breaks + 1]]
+    ends = lock_times[np.r_[breaks, len(lock_times) - 1]]
+    run = np.searchsorted(starts, t, side="right") - 1
+    run_c = np.maximum(run, 0)
+    return (run >= 0) & (t <= ends[run_c] + max_lock_age) & (t - starts[run_c] >= settle)

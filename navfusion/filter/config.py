@@ -89,13 +89,16 @@ class CurrentFixConfig(AidConfig):
     Both methods subtract a velocity through water from the navlog's velocity over
     ground, which the vehicle's own navigation measured with the same DVL: while the DVL
     has no bottom lock that navigation is free-inertial and its velocity error passes
-    whole into the current. A sample is fused only when the mission's DVL had lock
-    within ``max_lock_age`` [s] before it (refused ``navlog_unaided`` otherwise; None
-    fuses every sample, e.g. when the navlog is aided by something else)."""
+    whole into the current, and after re-lock it takes a while to re-converge. A
+    sample is fused only inside a run of bottom lock (DVL lock samples no more than
+    ``max_lock_age`` [s] apart) that began at least ``lock_settle_time`` [s] before it;
+    others are refused ``navlog_unaided``. ``max_lock_age`` None fuses every sample
+    (a navlog aided by something else)."""
 
     sigma: Positive = 0.05
     interval: Positive = 10.0
     max_lock_age: Positive | None = 5.0
+    lock_settle_time: Annotated[float, Field(ge=0)] = 60.0
 
 
 class AidingConfig(_Strict):
