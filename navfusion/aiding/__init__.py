@@ -9,6 +9,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+import pandas as pd
 
 from navfusion.aiding.adcp import AdcpAid
 from navfusion.aiding.base import Aid
@@ -99,20 +100,25 @@ def _rpm(mission):
     raise MissionError(mission.path or "mission", "model aiding needs rpm in control or navlog")
 
 
+def _held(df, columns) -> np.ndarray:
+    """The columns as an array, rows with a missing value holding the previous row's."""
+    values = df[columns].to_numpy(float)
+    if not np.isfinite(values).all():
+        values = pd.DataFrame(values).ffill().bfill().to_numpy(float)
+    return values
+
+
 def _model_velocity(mission, config, layout):
     c = config.aiding.model_velocity
-    imu = mission.get("imu").ffill().bfill()  # rows with a missing value hold the previous
+    imu = mission.get("imu")
+    gyro = _held(imu, ["gyro_x", "gyro_y", "gyro_z"])
+    accel = _held(imu, ["accel_x", "accel_y", "accel_z"])
     pitch = (None, None)
     navlog = mission.get("navlog")
     if navlog is not None and navlog["pitch"].notna().sum() >= 2:
         logged = navlog.dropna(subset=["pitch"])
         pitch = (logged["t"].to_numpy(float), logged["pitch"].to_numpy(float))
-    inputs = imu_model_inputs(
-        imu["t"].to_numpy(float),
-        imu[["gyro_x", "gyro_y", "gyro_z"]].to_numpy(float),
-        imu[["accel_x", "accel_y", "accel_z"]].to_numpy(float),
-        *_rpm(mission), *pitch,
-    )  # fmt: skip
+    inputs = imu_model_inputs(imu["t"].to_numpy(float), gyro, accel, *_rpm(mission), *pitch)
     params = vehicle_params(mission, config)
     dvl = mission.get("dvl")
     if c.identify == "rls" and dvl is not None:
