@@ -142,6 +142,8 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solut
     profile = config.states.current_profile
     reacquisitions = fwd.run(aids, gates, accounts, progress,
                              grid_args(profile.grid() if profile else None))  # fmt: skip
+    fwd.release_imu()
+    del gyro, accel  # the smoother and the outputs read only the per-epoch records
     for name in derived_sources(aids) & accounts.keys():  # read whole by the vehicle model
         accounts[name].used = accounts[name].rows
     k0_row = int(np.searchsorted(mission.get("imu")["t"].to_numpy(float), t[init.k0]))

@@ -105,10 +105,13 @@ class ModelVelocityAid(Aid):
 
     @classmethod
     def from_inputs(cls, params: ThreeDofParams, inputs, rate: float, **kwargs):
-        """Run the calm-water model over the inputs and sample it every 1/rate s."""
+        """Run the calm-water model over the inputs and sample it at the multiples of
+        1/rate s inside them."""
         u, v, w = simulate_calm_water(params, *inputs)
         t = inputs[0]
-        ts = np.arange(t[0], t[-1], 1.0 / rate)
+        # on whole multiples of 1/rate of the mission clock, where the other aids' samples
+        # fall too: shared epochs, not one more covariance epoch per sample
+        ts = np.arange(np.ceil(t[0] * rate), np.floor(t[-1] * rate) + 1) / rate
         nu = np.column_stack([np.interp(ts, t, x) for x in (u, v, w)])
         return cls(ts, nu, **kwargs)
 

@@ -276,6 +276,12 @@ class ForwardPass:
         self.dof, self.threshold = dof, threshold
         return self._account(aids, accounts, reacquired)
 
+    def release_imu(self) -> None:
+        """Drop the IMU samples and the restart source once the forward pass is done: the
+        smoother and the outputs need only the per-epoch records (four hours of 200 Hz
+        samples are 140 MB)."""
+        self.gyro = self.accel = self.restart = None
+
     def _fail(self, j: int, problem: int, state: int, epoch: int, aids) -> None:
         if j == PROPAGATION:
             t, step = self.t[self.schedule.epoch_index[epoch]], "propagation"
