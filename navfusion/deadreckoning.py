@@ -455,7 +455,7 @@ def _aids(mission, cfg, datum, depth_src):
         name, frame = depth_src
         g = cfg.aiding.depth.gate
         sources.append(_Depths(name, frame, settings.depth.sigma))
-        gates.append(Gate(g.probability, 1, g.reacquire_after))
+        gates.append(Gate(g.probability, 1, g.reacquire_after, g.reacquire_outage))
     for name, aid_cfg in (("usbl", cfg.aiding.usbl), ("gnss", cfg.aiding.gnss)):
         frame = mission.get(name)
         if frame is None or not len(frame) or aid_cfg is None:
@@ -467,7 +467,8 @@ def _aids(mission, cfg, datum, depth_src):
 
             fixes = _Fixes(name, frame, load_sensor("gnss").sigma_h_m, datum, aid_cfg.max_depth)
         sources.append(fixes)
-        gates.append(Gate(aid_cfg.gate.probability, 2, aid_cfg.gate.reacquire_after))
+        gate = aid_cfg.gate
+        gates.append(Gate(gate.probability, 2, gate.reacquire_after, gate.reacquire_outage))
     return sources, gates
 
 
@@ -530,7 +531,7 @@ def _forward(grid, D, Q, x0, P0, queue, sources, gates, accounts, shared) -> _Pa
         nu, H, R = result
         S_nu, PHt = innovation_covariance(P, H, R)
         nis = normalized_innovation_squared(nu, S_nu)
-        verdict = gate.check(nis)
+        verdict = gate.check(nis, t_meas)
         run.decisions.append((t_meas, s, nis, verdict != REFUSE))
         if verdict == REFUSE:
             if account is None:

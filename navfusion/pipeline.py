@@ -126,7 +126,7 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solut
     gates = []
     for aid in aids:
         g = getattr(config.aiding, aid.stream).gate
-        gates.append(Gate(g.probability, aid.dof, g.reacquire_after))
+        gates.append(Gate(g.probability, aid.dof, g.reacquire_after, g.reacquire_outage))
     accounts = {
         name: StreamAccount(len(df)) for name, df in mission.streams.items() if name not in NOT_READ
     }

@@ -5,9 +5,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import navfusion.pipeline as pipeline
 from navfusion.errors import MissionError
 from navfusion.filter.config import load_filter, parse_filter
+from navfusion.filter.mission_fit import fit_to_mission
 from navfusion.filter.noise import ProcessModel, current_correlation_time
+from navfusion.io.settings import MissionSettings
 from navfusion.pipeline import process
 from navfusion.sim.scenario import ScenarioSpec, simulate
 
@@ -109,3 +112,34 @@ def test_adcp_reference_and_eq17_error():
     acc = current_accuracy(est, ref)
     assert acc["n"]["error_pct"] == pytest.approx(10.0) and acc["n"]["error_pct_n"] == 5
     assert acc["e"]["error_pct"] is None  # no reference fast enough to divide by
+
+
+def test_layers_the_mission_never_reaches_change_nothing(short_mission, monkeypatch):
+    """fit_to_mission keeps the layers between the shallowest and deepest depth a vehicle
+    sample or ADCP bin can reach, on the configured centres; the others are never
+    observed nor correlated, so the solution with all 30 equals the trimmed one."""
+    full = load_filter("full")
+    fitted = fit_to_mission(full, short_mission)
+    profile = fitted.states.current_profile
+    assert 2 <= profile.n_layers < full.states.current_profile.n_layers
+    assert profile.top % 35.0 == 0.0  # the same layer boundaries
+    adcp = short_mission.get("adcp")
+    deepest = short_mission.get("depth")["depth"].max() + adcp["range"].max()
+    assert profile.bottom >= deepest
+    trimmed = process(short_mission, "full", smooth=True)
+    monkeypatch.setattr(pipeline, "fit_to_mission", lambda config, mission: config)
+    whole = process(short_mission, "full", smooth=True)
+    assert len(whole.metrics["states"]) == 86 > len(trimmed.metrics["states"])
+    cols = ["north", "east", "down", "vn", "ve", "vd", "current_n", "current_e", "sigma_north"]
+    np.testing.assert_allclose(whole.solution[cols], trimmed.solution[cols], atol=1e-6)
+
+
+def test_gauss_markov_layers():
+    cfg = parse_filter({"description": "x", "states": {"current_profile": {
+        "bottom": 100.0, "thickness": 50.0, "sigma": 0.2, "correlation_time": 3600.0}}},
+        "f.toml")  # fmt: skip
+    layout = cfg.layout()
+    settings = MissionSettings.model_validate({"datum": {"lat": 0.0, "lon": 0.0}})
+    model = ProcessModel.for_mission(settings, cfg, layout)
+    np.testing.assert_allclose(model.q[layout.current_profile :], 2 * 0.2**2 / 3600.0)
+    assert model.tau[3] == 3600.0

@@ -117,10 +117,21 @@ def test_dvl_spikes_are_refused(clean, truth_n, clean_error):
     assert err.max() < clean_error["err_horizontal"].max() + 0.2
 
 
-def test_dvl_false_lock_is_refused_then_reacquired_and_recovered(clean, truth_n, t0):
+def test_a_dvl_false_lock_is_refused_not_followed(clean, truth_n, t0, clean_error):
+    """30 s of zero readings right after good ones: the sensor is wrong, not the filter
+    (reacquire_outage 60 s), so every reading is refused and the track stays clean."""
     m = faults.dvl_false_lock(clean, t0 + T_FAULT, 30.0)
     sol = process(m, filter="ins-dvl-usbl")
-    assert sol.metrics["streams"]["dvl"]["refused"]["gate"] >= 24
+    assert sol.metrics["streams"]["dvl"]["refused"]["gate"] >= 149
+    assert sol.metrics["events"]["reacquisitions"]["dvl"] == 0
+    err = horizontal_error(sol.solution, truth_n)["err_horizontal"]
+    assert err.max() < clean_error["err_horizontal"].max() + 0.5
+
+
+def test_a_false_lock_longer_than_the_outage_is_reacquired_and_recovered(clean, truth_n, t0):
+    m = faults.dvl_false_lock(clean, t0 + T_FAULT, 90.0)
+    sol = process(m, filter="ins-dvl-usbl")
+    assert sol.metrics["streams"]["dvl"]["refused"]["gate"] >= 299  # 60 s at 5 Hz
     assert sol.metrics["events"]["reacquisitions"]["dvl"] >= 1
     assert _final_error(sol, truth_n) < 1.0
 

@@ -56,3 +56,13 @@ def test_account_balances():
         "refused": {"gate": 2, "missing_value": 1},
         "outside_span": 1,
     }
+
+
+def test_reacquisition_waits_for_the_outage():
+    """Refusals right after accepted samples do not re-acquire before reacquire_outage."""
+    gate = Gate(0.99, 1, reacquire_after=3, reacquire_outage=10.0)
+    assert gate.check(0.1, t=0.0) == ACCEPT
+    verdicts = [gate.check(1e6, t=float(t)) for t in range(1, 13)]
+    assert verdicts[:9] == [REFUSE] * 9  # 3 refusals in a row, but only 1-9 s since 0 s
+    assert verdicts[9] == REACQUIRE  # t = 10 s: the last accepted sample is 10 s old
+    assert verdicts[10:] == [REFUSE, REFUSE]

@@ -26,10 +26,17 @@ class _Strict(BaseModel):
 
 
 class GateConfig(_Strict):
-    """Chi-square gate on the NIS and the run of refusals that triggers re-acquisition."""
+    """Chi-square gate on the NIS and the run of refusals that triggers re-acquisition.
+
+    ``reacquire_outage`` [s]: re-acquire only once the stream's last accepted sample is
+    at least this old. A filter can be wrong by more than its gate allows only after
+    running without the sensor long enough to drift; refusals that start right after
+    accepted samples (a DVL false lock on a fish school or a water layer) mean the
+    sensor is wrong, and are refused until then."""
 
     probability: Probability = 0.9999
     reacquire_after: Annotated[int, Field(ge=1)] = 10
+    reacquire_outage: Annotated[float, Field(ge=0)] = 0.0
 
 
 class AidConfig(_Strict):

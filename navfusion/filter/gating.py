@@ -27,20 +27,28 @@ class Gate:
     probability: float
     dof: int
     reacquire_after: int
+    reacquire_outage: float = 0.0
     consecutive: int = 0
+    last_accepted: float = -np.inf
     threshold: float = field(init=False)
 
     def __post_init__(self) -> None:
         self.threshold = float(chi2.ppf(self.probability, self.dof))
 
-    def check(self, nis: float) -> str:
-        """ACCEPT, REFUSE, or REACQUIRE when this refusal completes the configured run."""
+    def check(self, nis: float, t: float = np.inf) -> str:
+        """ACCEPT, REFUSE, or REACQUIRE when this refusal completes the configured run
+        and the last accepted sample is ``reacquire_outage`` s or more before ``t``
+        (filter.config.GateConfig)."""
         if nis <= self.threshold:
             self.consecutive = 0
+            self.last_accepted = t
             return ACCEPT
         self.consecutive += 1
-        if self.consecutive >= self.reacquire_after:
+        if self.consecutive >= self.reacquire_after and (
+            t - self.last_accepted >= self.reacquire_outage
+        ):
             self.consecutive = 0
+            self.last_accepted = t
             return REACQUIRE
         return REFUSE
 

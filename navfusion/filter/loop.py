@@ -42,7 +42,8 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
          X_e, means, omega_e, t, gyro, accel, epoch_index, P, nominal, q, augmented, tau,
          variances, nominal_store, P_store, slot, corrections, updated,
          q_aid, q_row, q_t, threshold, kinds, items, item_start, spans, span_start, params,
-         reacq, reacquire_after, consecutive, layout_idx, top, thickness, debug,
+         reacq, reacquire_after, outage, consecutive, last_accepted, layout_idx, top,
+         thickness, debug,
          code, nis_out, reacquired):  # fmt: skip
     """Groups g0..g1-1 from epoch e_prev; no IMU-gap restart may lie inside (the caller
     cuts chunks there). Returns (g, e_prev, fail_j, problem, state, epoch): g the first
@@ -78,7 +79,7 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
                 consecutive[a] = 0
             else:
                 consecutive[a] += 1
-                if consecutive[a] < reacquire_after[a]:
+                if consecutive[a] < reacquire_after[a] or q_t[j] - last_accepted[a] < outage[a]:
                     code[j] = GATED
                     continue
                 # the filter, not the sensor, is likely wrong: inflate and use it
@@ -96,6 +97,7 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
                 return g, e_prev, j, problem, state, e
             updated[e] = True
             code[j] = USED
+            last_accepted[a] = q_t[j]
         store_epoch(e, P, nominal, variances, nominal_store, P_store, slot)
         e_prev = e
     return g1, e_prev, -1, 0, -1, e_prev
