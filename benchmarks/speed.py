@@ -1,12 +1,13 @@
 """Speed benchmark: 15 min, 1 h and 4 h of 200 Hz IMU with DVL 5 Hz, ADCP 1 Hz, depth 2 Hz,
 USBL 0.1 Hz, forward and forward + RTS smoothing, against a compiled floor.
 
-    python benchmarks/speed.py [--minutes 15 60 240] [--filter full]
+    python benchmarks/speed.py [--minutes 15 60 240] [--filter full] [--repeats 3]
 
 The missions are the dvl-survey scenario with a USBL added, simulated once at the longest
 length, cut to each length and cached as parquet in a temporary folder for the run. Each
 pass runs in a fresh process (after a warm-up run that fills numba's cache) so that its
-peak memory is its own. Prints wall time, real-time factor, microseconds per IMU sample,
+peak memory is its own; each row is the best wall time of ``--repeats`` passes (and the
+largest memory): the shared machine's other load only ever adds time. Prints wall time, real-time factor, microseconds per IMU sample,
 peak resident memory and the wall time as a multiple of the floor (benchmarks/floor.py:
 the same strapdown and the same blockwise Phi P Phi^T + Qd at the filter's covariance
 interval with its state count for the mission), the time the process took to load
@@ -111,6 +112,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, nargs="+", default=[15.0, 60.0, 240.0])
     parser.add_argument("--filter", default="full")
+    parser.add_argument("--repeats", type=int, default=3, help="passes per row; best time")
     args = parser.parse_args()
     lengths = sorted(args.minutes)
     started = time.perf_counter()
@@ -139,7 +141,10 @@ def main() -> None:
             run_pass(folder, args.filter, False)  # warm numba's cache
             print(header)
             for smooth in (False, True):
-                wall, peak_mb, added_mb, load, _ = run_pass(folder, args.filter, smooth)
+                # best of the repeats: the time the work takes, not the machine's other load
+                passes = [run_pass(folder, args.filter, smooth) for _ in range(args.repeats)]
+                wall = min(p[0] for p in passes)
+                peak_mb, added_mb, load = (max(p[i] for p in passes) for i in (1, 2, 3))
                 results[minutes, smooth] = wall
                 label = "forward + smoothing" if smooth else "forward"
                 print(
