@@ -7,12 +7,12 @@ The missions are the dvl-survey scenario with a USBL added, simulated once at th
 length, cut to each length and cached as parquet in a temporary folder for the run. Each
 pass runs in a fresh process (after a warm-up run that fills numba's cache) so that its
 peak memory is its own; each row is the best wall time of ``--repeats`` passes (and the
-largest memory): the shared machine's other load only ever adds time. Prints wall time, real-time factor, microseconds per IMU sample,
-peak resident memory and the wall time as a multiple of the floor (benchmarks/floor.py:
-the same strapdown and the same blockwise Phi P Phi^T + Qd at the filter's covariance
-interval with its state count for the mission), the time the process took to load
-numba's cached code on its first (30 s) call, which the timing excludes, then the length
-scaling of the longest run against 1 h.
+largest memory): the shared machine's other load only ever adds time. Prints wall time,
+real-time factor, microseconds per IMU sample, peak resident memory and the wall time as
+a multiple of the floor (benchmarks/floor.py: the same strapdown and the same blockwise
+Phi P Phi^T + Qd at the filter's covariance interval with its state count for the
+mission), the time the process took to load numba's cached code on its first (30 s)
+call, which the timing excludes, then the length scaling of the longest run against 1 h.
 """
 
 from __future__ import annotations
