@@ -9,8 +9,6 @@ from navfusion.aiding.base import ADCP, Aid
 from navfusion.filter.states import ProfileGrid, StateLayout, current_at, grid_args
 from navfusion.rotation import quat_to_dcm, skew
 
-SIGN = {"down": 1.0, "up": -1.0}
-
 
 class AdcpAid(Aid):
     """z_k = water velocity relative to the vehicle in body axes, bin k of an ensemble.
@@ -34,11 +32,14 @@ class AdcpAid(Aid):
                  grid: ProfileGrid | None):  # fmt: skip
         vel = df[["vx", "vy", "vz"]].to_numpy(float)
         t_bin = df["t"].to_numpy(float)
-        sign = df["direction"].map(SIGN).to_numpy(float)
+        # vectorized comparisons on the (arrow) string column; to_numpy(str) costs 50x more
+        down = (df["direction"] == "down").to_numpy(bool)
+        up = (df["direction"] == "up").to_numpy(bool)
+        sign = np.select([down, up], [1.0, -1.0], np.nan)
         rng = df["range"].to_numpy(float)
         bin_no = df["bin"].to_numpy(np.int64)
         resolved = np.isfinite(vel).all(axis=1)
-        wanted = np.isin(df["direction"].to_numpy(), list(directions)) & (rng >= min_range)
+        wanted = df["direction"].isin(list(directions)).to_numpy(bool) & (rng >= min_range)
         wanted &= (bin_no - bin_no.min()) % stride == 0
         t, ensemble = np.unique(t_bin, return_inverse=True)
         use = resolved & wanted
