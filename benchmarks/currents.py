@@ -30,6 +30,7 @@ import json  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
 from navfusion.aiding import vehicle_params  # noqa: E402
 from navfusion.aiding.model_velocity import imu_model_inputs, rls_params  # noqa: E402
@@ -84,19 +85,29 @@ def tamar(out: dict) -> None:
     print(PAPERS)
     truth = mission.get("truth")
     runs = mission.settings.scenario["runs"]
-    header = f"{'run':>3} {'yaw dev':>7} {'pitch dev':>9}  {'method':<8}"
+    header = f"{'run':>3} {'yaw dev':>7} {'pitch dev':>9}  {'method':<11}"
     print(header + "  SE n/e/d [m/s]          std n/e/d [m/s]")
     rows = []
+    # the filter also at the ADCP's ensembles only: the instants the papers compare at
+    # (their reference is the ADCP); between ensembles the estuary's current moves faster
+    # than anything but the calm-water model can follow
+    ensembles = np.unique(mission.get("adcp")["t"].to_numpy(float))
+    filt = sol.currents[sol.currents["method"] == "filter"]
+    t_filt = filt["t"].to_numpy()
+    k = np.searchsorted(t_filt, ensembles + 1e-9, side="right") - 1  # the epoch it was fused at
+    k = np.unique(k[(k >= 0) & (ensembles - t_filt[np.maximum(k, 0)] < 0.01)])
+    at_adcp = filt.iloc[k].assign(method="filter@adcp")
+    estimates = pd.concat([sol.currents, at_adcp], ignore_index=True)
     for r, (a, b) in enumerate(runs, 1):
         yaw_dev, pitch_dev = deviations(truth, (a, b))
-        for method, est in sol.currents.groupby("method", sort=False):
+        for method, est in estimates.groupby("method", sort=False):
             sel = est[(est["t"] >= a) & (est["t"] <= b)]
             err = current_errors(sel, truth)
             se = [err[x]["se"] for x in "ned"]
             sd = [err[x]["std"] for x in "ned"]
             rows.append({"run": r, "yaw_dev": yaw_dev, "pitch_dev": pitch_dev,
                          "method": method, "se": se, "std": sd})  # fmt: skip
-            print(f"{r:>3} {yaw_dev:7.1f} {pitch_dev:9.1f}  {method:<8}  "
+            print(f"{r:>3} {yaw_dev:7.1f} {pitch_dev:9.1f}  {method:<11}  "
                   + " / ".join(f"{v:.3f}" for v in se) + "   "
                   + " / ".join(f"{v:.3f}" for v in sd))  # fmt: skip
     out["tamar"] = rows

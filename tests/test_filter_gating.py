@@ -66,3 +66,12 @@ def test_reacquisition_waits_for_the_outage():
     assert verdicts[:9] == [REFUSE] * 9  # 3 refusals in a row, but only 1-9 s since 0 s
     assert verdicts[9] == REACQUIRE  # t = 10 s: the last accepted sample is 10 s old
     assert verdicts[10:] == [REFUSE, REFUSE]
+
+
+def test_another_stream_refused_during_the_run_lets_it_reacquire():
+    """Within the outage, a run of refusals re-acquires when another stream's gate also
+    refused since the run began: then the filter, not this sensor, is off."""
+    gate = Gate(0.99, 1, reacquire_after=3, reacquire_outage=60.0)
+    assert gate.check(0.1, t=0.0) == ACCEPT
+    assert [gate.check(1e6, t=t, others_refused=-1.0) for t in (1.0, 2.0, 3.0)] == [REFUSE] * 3
+    assert gate.check(1e6, t=4.0, others_refused=1.5) == REACQUIRE  # refused after 1.0 s

@@ -28,11 +28,12 @@ class _Strict(BaseModel):
 class GateConfig(_Strict):
     """Chi-square gate on the NIS and the run of refusals that triggers re-acquisition.
 
-    ``reacquire_outage`` [s]: re-acquire only once the stream's last accepted sample is
-    at least this old. A filter can be wrong by more than its gate allows only after
-    running without the sensor long enough to drift; refusals that start right after
-    accepted samples (a DVL false lock on a fish school or a water layer) mean the
-    sensor is wrong, and are refused until then."""
+    ``reacquire_outage`` [s]: within this time of the stream's last accepted sample,
+    re-acquisition also needs another stream's gate to have refused a sample during the
+    run. A consistent filter aided by the sensor a moment ago cannot have drifted past
+    its gate; if every other sensor still agrees with it, the run of refusals (a DVL
+    false lock on a fish school or a water layer) means the sensor is wrong, and it is
+    refused. When others disagree too, the filter is off (overconfident) and re-acquires."""
 
     probability: Probability = 0.9999
     reacquire_after: Annotated[int, Field(ge=1)] = 10

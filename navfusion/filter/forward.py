@@ -250,6 +250,8 @@ class ForwardPass:
         reacquire_after = np.array([g.reacquire_after for g in gates], np.int64)
         outage = np.array([g.reacquire_outage for g in gates], float)
         last_accepted = np.full(len(aids), -np.inf)
+        last_refused = np.full(len(aids), -np.inf)
+        run_start = np.full(len(aids), -np.inf)
         g_epoch, g_first, g_end = s.group_arrays()
         G = len(g_epoch)
         cuts = np.r_[0, np.searchsorted(g_epoch, s.restarts), np.arange(0, G, CHUNK_GROUPS), G]
@@ -265,8 +267,8 @@ class ForwardPass:
                 s.epoch_index, self.P, self.nominal, self.model.q, self.model.augmented,
                 self.model.tau, self.variances, self.nominal_store, self.P_store, self.slot,
                 self.corrections, self.updated, s.aid, s.row, s.t, threshold, *pack,
-                reacquire_after, outage, consecutive, last_accepted, indices, *grid_args,
-                self.monitor.debug,
+                reacquire_after, outage, consecutive, last_accepted, last_refused, run_start,
+                indices, *grid_args, self.monitor.debug,
                 self.code, self.nis, reacquired,
             )  # fmt: skip
             if fail_j != -1:

@@ -30,22 +30,27 @@ class Gate:
     reacquire_outage: float = 0.0
     consecutive: int = 0
     last_accepted: float = -np.inf
+    run_start: float = -np.inf
     threshold: float = field(init=False)
 
     def __post_init__(self) -> None:
         self.threshold = float(chi2.ppf(self.probability, self.dof))
 
-    def check(self, nis: float, t: float = np.inf) -> str:
-        """ACCEPT, REFUSE, or REACQUIRE when this refusal completes the configured run
-        and the last accepted sample is ``reacquire_outage`` s or more before ``t``
+    def check(self, nis: float, t: float = np.inf, others_refused: float = -np.inf) -> str:
+        """ACCEPT, REFUSE, or REACQUIRE when this refusal completes the configured run and
+        either the last accepted sample is ``reacquire_outage`` s or more before ``t`` or
+        another stream was refused (latest at ``others_refused``) since the run began
         (filter.config.GateConfig)."""
         if nis <= self.threshold:
             self.consecutive = 0
             self.last_accepted = t
             return ACCEPT
         self.consecutive += 1
+        if self.consecutive == 1:
+            self.run_start = t
+        outage = t - self.last_accepted >= self.reacquire_outage
         if self.consecutive >= self.reacquire_after and (
-            t - self.last_accepted >= self.reacquire_outage
+            outage or others_refused >= self.run_start
         ):
             self.consecutive = 0
             self.last_accepted = t

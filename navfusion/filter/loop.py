@@ -38,12 +38,21 @@ def _problem(P: np.ndarray, debug: bool):
 
 
 @njit(cache=True)
+def _others_refused(last_refused: np.ndarray, a: int, since: float) -> bool:
+    """Another stream's gate refused a sample at or after ``since``: the filter is off."""
+    for b in range(last_refused.shape[0]):
+        if b != a and last_refused[b] >= since:
+            return True
+    return False
+
+
+@njit(cache=True)
 def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
          X_e, means, omega_e, t, gyro, accel, epoch_index, P, nominal, q, augmented, tau,
          variances, nominal_store, P_store, slot, corrections, updated,
          q_aid, q_row, q_t, threshold, kinds, items, item_start, spans, span_start, params,
-         reacq, reacquire_after, outage, consecutive, last_accepted, layout_idx, top,
-         thickness, debug,
+         reacq, reacquire_after, outage, consecutive, last_accepted, last_refused, run_start,
+         layout_idx, top, thickness, debug,
          code, nis_out, reacquired):  # fmt: skip
     """Groups g0..g1-1 from epoch e_prev; no IMU-gap restart may lie inside (the caller
     cuts chunks there). Returns (g, e_prev, fail_j, problem, state, epoch): g the first
@@ -79,8 +88,14 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
                 consecutive[a] = 0
             else:
                 consecutive[a] += 1
-                if consecutive[a] < reacquire_after[a] or q_t[j] - last_accepted[a] < outage[a]:
+                if consecutive[a] == 1:
+                    run_start[a] = q_t[j]
+                if consecutive[a] < reacquire_after[a] or not (
+                    q_t[j] - last_accepted[a] >= outage[a]
+                    or _others_refused(last_refused, a, run_start[a])
+                ):
                     code[j] = GATED
+                    last_refused[a] = q_t[j]
                     continue
                 # the filter, not the sensor, is likely wrong: inflate and use it
                 consecutive[a] = 0
