@@ -131,14 +131,15 @@ def _model_velocity(mission, config, layout):
 
 @lru_cache(maxsize=8)
 def _observer_design(kind: str, theta: tuple, xn: float, surge_mass: float):
-    """The LMI observer design of a model, kept: the LMI solve takes seconds."""
-    from navfusion.currents import design_observer
+    """The LMI observer design of a model, kept in memory and on disk (the LMI solve takes
+    seconds; navfusion.currents.design_cache)."""
+    from navfusion.currents.design_cache import cached_design
     from navfusion.model.three_dof import ThreeDofParams, n_coefficients
 
     na, nb, _ = n_coefficients(kind)
     theta = np.asarray(theta)
     params = ThreeDofParams(theta[:na], theta[na : na + nb], theta[na + nb :], xn, surge_mass, kind)
-    return design_observer(params)
+    return cached_design(params)
 
 
 def motion_response_current(method: str, mission, params):
