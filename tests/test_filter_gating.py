@@ -75,3 +75,9 @@ def test_another_stream_refused_during_the_run_lets_it_reacquire():
     assert gate.check(0.1, t=0.0) == ACCEPT
     assert [gate.check(1e6, t=t, others_refused=-1.0) for t in (1.0, 2.0, 3.0)] == [REFUSE] * 3
     assert gate.check(1e6, t=4.0, others_refused=1.5) == REACQUIRE  # refused after 1.0 s
+
+
+def test_without_times_only_the_run_counts():
+    gate = Gate(0.99, 1, reacquire_after=2, reacquire_outage=60.0)
+    assert gate.check(0.1) == ACCEPT
+    assert [gate.check(1e6) for _ in range(4)] == [REFUSE, REACQUIRE, REFUSE, REACQUIRE]

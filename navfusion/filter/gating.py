@@ -36,24 +36,26 @@ class Gate:
     def __post_init__(self) -> None:
         self.threshold = float(chi2.ppf(self.probability, self.dof))
 
-    def check(self, nis: float, t: float = np.inf, others_refused: float = -np.inf) -> str:
+    def check(self, nis: float, t: float | None = None, others_refused: float = -np.inf) -> str:
         """ACCEPT, REFUSE, or REACQUIRE when this refusal completes the configured run and
         either the last accepted sample is ``reacquire_outage`` s or more before ``t`` or
         another stream was refused (latest at ``others_refused``) since the run began
-        (filter.config.GateConfig)."""
+        (filter.config.GateConfig). Without ``t`` only the run counts."""
         if nis <= self.threshold:
             self.consecutive = 0
-            self.last_accepted = t
+            if t is not None:
+                self.last_accepted = t
             return ACCEPT
         self.consecutive += 1
-        if self.consecutive == 1:
+        if self.consecutive == 1 and t is not None:
             self.run_start = t
-        outage = t - self.last_accepted >= self.reacquire_outage
+        outage = t is None or t - self.last_accepted >= self.reacquire_outage
         if self.consecutive >= self.reacquire_after and (
             outage or others_refused >= self.run_start
         ):
             self.consecutive = 0
-            self.last_accepted = t
+            if t is not None:
+                self.last_accepted = t
             return REACQUIRE
         return REFUSE
 
