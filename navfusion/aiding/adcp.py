@@ -70,8 +70,12 @@ class AdcpAid(Aid):
         )
         self.dof = 3
 
+    def row_dof(self, rows: np.ndarray) -> np.ndarray:
+        """3 per bin of each ensemble."""
+        return 3 * self.spans[rows, 1]
+
     def compute(self, i, dt, x_nav, nominal, omega_ib_b):
-        self.dof = 3 * int(self.spans[i, 1])
+        self.dof = int(self.row_dof(np.array([i]))[0])
         return super().compute(i, dt, x_nav, nominal, omega_ib_b)
 
 

@@ -53,6 +53,10 @@ class Aid:
         self.params = np.zeros(PARAMS_WIDTH)
         self.params[: len(params)] = params
 
+    def row_dof(self, rows: np.ndarray) -> np.ndarray:
+        """Degrees of freedom of the given rows' measurements (what their gate reads)."""
+        return np.full(len(rows), self.dof, np.int64)
+
     def compute(self, i, dt, x_nav, nominal, omega_ib_b):
         """(nu, H, R) of row i, or the reason it is refused (see the module docstring)."""
         from navfusion.aiding.kernels import measure

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2
 
-from navfusion.aiding.adcp import AdcpAid
 from navfusion.aiding.base import ITEM_WIDTH, PARAMS_WIDTH, REASONS
 from navfusion.filter.eskf import advance, store_epoch
 from navfusion.filter.health import (
@@ -182,8 +181,6 @@ class ForwardPass:
         self.P_store = np.empty((len(self.kept), n * (n + 1) // 2))
         self.corrections = np.zeros((E, n))
         self.updated = np.zeros(E, bool)
-        # one (t, aid, nis, accepted) per gated measurement: a few per second, not per sample
-        self.decisions: list[tuple[float, int, float, bool, int, float]] = []
         self._store(0)
 
     def _store(self, e: int) -> None:
@@ -234,14 +231,11 @@ class ForwardPass:
         s = self.schedule
         M = len(s.t)
         pack = _pack(aids)
-        dof = np.array([aid.dof for aid in aids], np.int64)[s.aid] if M else np.zeros(0, int)
-        for a, aid in enumerate(aids):
-            if isinstance(aid, AdcpAid):  # an ensemble's dof is 3 per bin
-                rows = s.aid == a
-                dof[rows] = 3 * aid.spans[s.row[rows], 1]
+        dof = np.empty(M, np.int64)
         threshold = np.empty(M)
-        for a, gate in enumerate(gates):
+        for a, (aid, gate) in enumerate(zip(aids, gates, strict=True)):
             rows = s.aid == a
+            dof[rows] = aid.row_dof(s.row[rows])
             threshold[rows] = chi2.ppf(gate.probability, dof[rows])
         self.code = np.full(M, NOT_RUN, np.int64)
         self.nis = np.full(M, np.nan)
