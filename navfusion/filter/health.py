@@ -95,6 +95,15 @@ def diagnose(P: np.ndarray) -> tuple[int, int]:
     return 0, -1
 
 
+@njit(cache=True)
+def covariance_problem(P: np.ndarray, debug: bool) -> tuple[int, int]:
+    """(problem, state) as diagnose, checking only for NaN unless ``debug``."""
+    if debug:
+        return diagnose(P)
+    i = first_non_finite(P)
+    return (NAN, i) if i >= 0 else (0, -1)
+
+
 class CovarianceMonitor:
     """Checks P after the steps of a run; ``debug`` adds symmetry and definiteness."""
 
@@ -106,11 +115,7 @@ class CovarianceMonitor:
     def check(self, P: np.ndarray, t: float, step: str) -> None:
         """Raise CovarianceError when P is bad (NaN always, the rest in debug mode)."""
         self.checks += 1
-        if self.debug:
-            problem, i = diagnose(P)
-        else:
-            i = first_non_finite(P)
-            problem = NAN if i >= 0 else 0
+        problem, i = covariance_problem(P, self.debug)
         if problem:
             raise CovarianceError(t, self.names[i], PROBLEMS[problem], step)
 

@@ -6,7 +6,7 @@ without returning to Python: for each group it propagates to the group's epoch
 through its aid's model (navfusion.aiding.kernels.measure), the chi-square gate with
 re-acquisition (navfusion.filter.gating), the Joseph update and the closed-loop feedback
 (eskf.gate_statistics, eskf.apply_update), and checks the covariance after every step
-(health.first_non_finite; health.diagnose in debug mode). What happened to each
+(health.covariance_problem). What happened to each
 measurement is written to ``code``, its NIS to ``nis``; Python does the accounting.
 """
 
@@ -23,18 +23,10 @@ from navfusion.filter.eskf import (
     innovation_covariance,
     store_epoch,
 )
-from navfusion.filter.health import NAN, diagnose, first_non_finite
+from navfusion.filter.health import covariance_problem
 
 NOT_RUN, USED, GATED = -1, 100, 101  # measurement outcomes besides the models' refusals
 PROPAGATION = -2  # fail_j of a failure in a time update
-
-
-@njit(cache=True)
-def _problem(P: np.ndarray, debug: bool):
-    if debug:
-        return diagnose(P)
-    i = first_non_finite(P)
-    return (NAN, i) if i >= 0 else (0, -1)
 
 
 @njit(cache=True)
@@ -64,7 +56,7 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
             last = e if not debug else e_step + 1
             advance(X_e, means, omega_e, t, gyro, accel, epoch_index, e_step, last, P, nominal,
                     q, augmented, tau, variances, nominal_store, P_store, slot)  # fmt: skip
-            problem, state = _problem(P, debug)
+            problem, state = covariance_problem(P, debug)
             if problem:
                 return g, e_prev, PROPAGATION, problem, state, last
             if not debug:
@@ -101,13 +93,13 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
                 consecutive[a] = 0
                 for i in range(reacq[a, 0], reacq[a, 1]):
                     P[i, i] += nu_sq
-                problem, state = _problem(P, debug)  # an absurd reading inflates to inf
+                problem, state = covariance_problem(P, debug)  # an absurd reading inflates to inf
                 if problem:
                     return g, e_prev, j, problem, state, e
                 S, PHt = innovation_covariance(P, H_c, R_c)
                 reacquired[j] = True
             apply_update(P, H_c, R_c, nu_c, S, PHt, X_e[e], nominal, corrections[e])
-            problem, state = _problem(P, debug)
+            problem, state = covariance_problem(P, debug)
             if problem:
                 return g, e_prev, j, problem, state, e
             updated[e] = True
