@@ -513,7 +513,6 @@ def _forward(grid, D, Q, x0, P0, queue, sources, gates, accounts, shared) -> _Pa
                 np.zeros((S, N_STATES, N_STATES)), np.zeros(S, bool), [],
                 {src.stream: 0 for src in sources})  # fmt: skip
     x, P = x0.copy(), P0.copy()
-    last_refused = np.full(len(gates), -np.inf)  # per stream, for re-acquisition (gating)
     run.X_prior[0] = run.X_post[0] = x
     run.P_prior[0] = run.P_post[0] = P
     i_prev = 0
@@ -532,10 +531,8 @@ def _forward(grid, D, Q, x0, P0, queue, sources, gates, accounts, shared) -> _Pa
         nu, H, R = result
         S_nu, PHt = innovation_covariance(P, H, R)
         nis = normalized_innovation_squared(nu, S_nu)
-        others = max((last_refused[i] for i in range(len(gates)) if i != s), default=-np.inf)
+        others = max((g.last_refused for i, g in enumerate(gates) if i != s), default=-np.inf)
         verdict = gate.check(nis, t_meas, others)
-        if verdict == REFUSE:
-            last_refused[s] = t_meas
         run.decisions.append((t_meas, s, nis, verdict != REFUSE))
         if verdict == REFUSE:
             if account is None:

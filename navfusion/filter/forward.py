@@ -20,6 +20,7 @@ from scipy.stats import chi2
 
 from navfusion.aiding.base import ITEM_WIDTH, PARAMS_WIDTH, REASONS
 from navfusion.filter.eskf import advance, store_epoch
+from navfusion.filter.gating import gate_states
 from navfusion.filter.health import (
     PROBLEMS,
     CovarianceError,
@@ -240,12 +241,9 @@ class ForwardPass:
         self.code = np.full(M, NOT_RUN, np.int64)
         self.nis = np.full(M, np.nan)
         reacquired = np.zeros(M, bool)
-        consecutive = np.zeros(len(aids), np.int64)
         reacquire_after = np.array([g.reacquire_after for g in gates], np.int64)
         outage = np.array([g.reacquire_outage for g in gates], float)
-        last_accepted = np.full(len(aids), -np.inf)
-        last_refused = np.full(len(aids), -np.inf)
-        run_start = np.full(len(aids), -np.inf)
+        gate_state = gate_states(len(aids))
         g_epoch, g_first, g_end = s.group_arrays()
         G = len(g_epoch)
         cuts = np.r_[0, np.searchsorted(g_epoch, s.restarts), np.arange(0, G, CHUNK_GROUPS), G]
@@ -261,8 +259,7 @@ class ForwardPass:
                 s.epoch_index, self.P, self.nominal, self.model.q, self.model.augmented,
                 self.model.tau, self.variances, self.nominal_store, self.P_store, self.slot,
                 self.corrections, self.updated, s.aid, s.row, s.t, threshold, *pack,
-                reacquire_after, outage, consecutive, last_accepted, last_refused, run_start,
-                indices, *grid_args, self.monitor.debug,
+                reacquire_after, outage, gate_state, indices, *grid_args, self.monitor.debug,
                 self.code, self.nis, reacquired,
             )  # fmt: skip
             if fail_j != -1:

@@ -15,49 +15,82 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy.stats import chi2
 
 ACCEPT, REFUSE, REACQUIRE = "accept", "refuse", "reacquire"
+VERDICTS = (ACCEPT, REFUSE, REACQUIRE)  # what gate_verdict's codes 0, 1, 2 mean
+# a stream's gate state, one row per stream (gate_states)
+CONSECUTIVE, LAST_ACCEPTED, LAST_REFUSED, RUN_START = range(4)
+
+
+def gate_states(n: int) -> np.ndarray:
+    """The state of n gates before any sample: no refusal run, nothing accepted or refused."""
+    state = np.full((n, 4), -np.inf)
+    state[:, CONSECUTIVE] = 0.0
+    return state
+
+
+@njit(cache=True)
+def gate_verdict(nis: float, threshold: float, t: float, others_refused: float,
+                 state: np.ndarray, reacquire_after: int, outage: float) -> int:  # fmt: skip
+    """0 accept, 1 refuse, 2 re-acquire (VERDICTS) one sample at time ``t``; updates
+    ``state`` (a row of gate_states).
+
+    Refused above the chi-square quantile ``threshold``. The refusal that completes a run
+    of ``reacquire_after`` re-acquires when the last accepted sample is ``outage`` s or
+    more before ``t``, or when another stream was refused (latest at ``others_refused``)
+    since the run began (filter.config.GateConfig). A NaN ``t`` (no clock) lets the run
+    alone decide.
+    """
+    if nis <= threshold:
+        state[CONSECUTIVE] = 0.0
+        state[LAST_ACCEPTED] = t
+        return 0
+    state[CONSECUTIVE] += 1.0
+    if state[CONSECUTIVE] == 1.0:
+        state[RUN_START] = t
+    outage_passed = not (t - state[LAST_ACCEPTED] < outage)
+    if state[CONSECUTIVE] >= reacquire_after and (
+        outage_passed or others_refused >= state[RUN_START]
+    ):
+        state[CONSECUTIVE] = 0.0
+        state[LAST_ACCEPTED] = t
+        return 2
+    state[LAST_REFUSED] = t
+    return 1
 
 
 @dataclass
 class Gate:
-    """NIS gate of one stream; ``consecutive`` counts the current run of refusals."""
+    """NIS gate of one stream: its settings, threshold and state (gate_verdict)."""
 
     probability: float
     dof: int
     reacquire_after: int
     reacquire_outage: float = 0.0
-    consecutive: int = 0
-    last_accepted: float = -np.inf
-    run_start: float = -np.inf
     threshold: float = field(init=False)
+    state: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.threshold = float(chi2.ppf(self.probability, self.dof))
+        self.state = gate_states(1)[0]
+
+    @property
+    def consecutive(self) -> int:
+        """The length of the current run of refusals."""
+        return int(self.state[CONSECUTIVE])
+
+    @property
+    def last_refused(self) -> float:
+        return float(self.state[LAST_REFUSED])
 
     def check(self, nis: float, t: float | None = None, others_refused: float = -np.inf) -> str:
-        """ACCEPT, REFUSE, or REACQUIRE when this refusal completes the configured run and
-        either the last accepted sample is ``reacquire_outage`` s or more before ``t`` or
-        another stream was refused (latest at ``others_refused``) since the run began
-        (filter.config.GateConfig). Without ``t`` only the run counts."""
-        if nis <= self.threshold:
-            self.consecutive = 0
-            if t is not None:
-                self.last_accepted = t
-            return ACCEPT
-        self.consecutive += 1
-        if self.consecutive == 1 and t is not None:
-            self.run_start = t
-        outage = t is None or t - self.last_accepted >= self.reacquire_outage
-        if self.consecutive >= self.reacquire_after and (
-            outage or others_refused >= self.run_start
-        ):
-            self.consecutive = 0
-            if t is not None:
-                self.last_accepted = t
-            return REACQUIRE
-        return REFUSE
+        """ACCEPT, REFUSE or REACQUIRE (gate_verdict); without ``t`` only the run counts."""
+        t = np.nan if t is None else t
+        verdict = gate_verdict(nis, self.threshold, t, others_refused, self.state,
+                               self.reacquire_after, self.reacquire_outage)  # fmt: skip
+        return VERDICTS[verdict]
 
 
 def inflate(P: np.ndarray, states: slice, nu: np.ndarray) -> None:

@@ -23,6 +23,7 @@ from navfusion.filter.eskf import (
     innovation_covariance,
     store_epoch,
 )
+from navfusion.filter.gating import LAST_REFUSED, gate_verdict
 from navfusion.filter.health import covariance_problem
 
 NOT_RUN, USED, GATED = -1, 100, 101  # measurement outcomes besides the models' refusals
@@ -30,21 +31,11 @@ PROPAGATION = -2  # fail_j of a failure in a time update
 
 
 @njit(cache=True)
-def _others_refused(last_refused: np.ndarray, a: int, since: float) -> bool:
-    """Another stream's gate refused a sample at or after ``since``: the filter is off."""
-    for b in range(last_refused.shape[0]):
-        if b != a and last_refused[b] >= since:
-            return True
-    return False
-
-
-@njit(cache=True)
 def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
          X_e, means, omega_e, t, gyro, accel, epoch_index, P, nominal, q, augmented, tau,
          variances, nominal_store, P_store, slot, corrections, updated,
          q_aid, q_row, q_t, threshold, kinds, items, item_start, spans, span_start, params,
-         reacq, reacquire_after, outage, consecutive, last_accepted, last_refused, run_start,
-         layout_idx, top, thickness, debug,
+         reacq, reacquire_after, outage, gate_state, layout_idx, top, thickness, debug,
          code, nis_out, reacquired):  # fmt: skip
     """Groups g0..g1-1 from epoch e_prev; no IMU-gap restart may lie inside (the caller
     cuts chunks there). Returns (g, e_prev, fail_j, problem, state, epoch): g the first
@@ -76,21 +67,17 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
             S, PHt, nis = gate_statistics(P, H_c, R_c, nu_c)
             nis += residual  # what compression set aside (eskf.compress_measurement)
             nis_out[j] = nis
-            if nis <= threshold[j]:
-                consecutive[a] = 0
-            else:
-                consecutive[a] += 1
-                if consecutive[a] == 1:
-                    run_start[a] = q_t[j]
-                if consecutive[a] < reacquire_after[a] or not (
-                    q_t[j] - last_accepted[a] >= outage[a]
-                    or _others_refused(last_refused, a, run_start[a])
-                ):
-                    code[j] = GATED
-                    last_refused[a] = q_t[j]
-                    continue
+            others = -np.inf  # the latest refusal of another stream
+            for b in range(gate_state.shape[0]):
+                if b != a:
+                    others = max(others, gate_state[b, LAST_REFUSED])
+            verdict = gate_verdict(nis, threshold[j], q_t[j], others, gate_state[a],
+                                   reacquire_after[a], outage[a])  # fmt: skip
+            if verdict == 1:
+                code[j] = GATED
+                continue
+            if verdict == 2:
                 # the filter, not the sensor, is likely wrong: inflate and use it
-                consecutive[a] = 0
                 for i in range(reacq[a, 0], reacq[a, 1]):
                     P[i, i] += nu_sq
                 problem, state = covariance_problem(P, debug)  # an absurd reading inflates to inf
@@ -104,7 +91,6 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
                 return g, e_prev, j, problem, state, e
             updated[e] = True
             code[j] = USED
-            last_accepted[a] = q_t[j]
         store_epoch(e, P, nominal, variances, nominal_store, P_store, slot)
         e_prev = e
     return g1, e_prev, -1, 0, -1, e_prev
