@@ -34,11 +34,13 @@ def radii_of_curvature(lat: float) -> tuple[float, float]:
 
 
 @njit(cache=True)
-def gravity_n(lat: float, h: float) -> np.ndarray:
+def normal_gravity(lat: float, h: float) -> tuple[float, float, float]:
     """Normal gravity g^n_b in NED [m/s^2] at latitude lat [rad], ellipsoidal height h [m].
 
     Somigliana surface gravity (Groves eq. 2.134) with the height correction
-    of eq. 2.139, including its small north component.
+    of eq. 2.139, including its small north component. The tuple forms here
+    (normal_gravity, earth_rate, transport_rate) allocate nothing, for the strapdown
+    step; gravity_n, omega_ie_n and omega_en_n are their array forms.
     """
     s = np.sin(lat)
     s2 = s * s
@@ -46,32 +48,38 @@ def gravity_n(lat: float, h: float) -> np.ndarray:
     m = OMEGA_IE**2 * A**2 * B / MU
     g_down = g0 * (1.0 - 2.0 / A * (1.0 + F + m) * h + 3.0 * h * h / (A * A))
     g_north = -8.08e-9 * h * np.sin(2.0 * lat)
-    out = np.empty(3)
-    out[0] = g_north
-    out[1] = 0.0
-    out[2] = g_down
-    return out
+    return (g_north, 0.0, g_down)
+
+
+@njit(cache=True)
+def gravity_n(lat: float, h: float) -> np.ndarray:
+    """normal_gravity as an array."""
+    return np.array(normal_gravity(lat, h))
+
+
+@njit(cache=True)
+def earth_rate(lat: float) -> tuple[float, float, float]:
+    """Earth rotation rate resolved in NED, omega^n_ie [rad/s] (Groves eq. 5.41)."""
+    return (OMEGA_IE * np.cos(lat), 0.0, -OMEGA_IE * np.sin(lat))
 
 
 @njit(cache=True)
 def omega_ie_n(lat: float) -> np.ndarray:
-    """Earth rotation rate resolved in NED, omega^n_ie [rad/s] (Groves eq. 5.41)."""
-    out = np.empty(3)
-    out[0] = OMEGA_IE * np.cos(lat)
-    out[1] = 0.0
-    out[2] = -OMEGA_IE * np.sin(lat)
-    return out
+    """earth_rate as an array."""
+    return np.array(earth_rate(lat))
+
+
+@njit(cache=True)
+def transport_rate(lat: float, h: float, v_n) -> tuple[float, float, float]:
+    """Transport rate omega^n_en [rad/s] of the NED frame over the Earth (Groves eq. 5.44)."""
+    r_n, r_e = radii_of_curvature(lat)
+    return (v_n[1] / (r_e + h), -v_n[0] / (r_n + h), -v_n[1] * np.tan(lat) / (r_e + h))
 
 
 @njit(cache=True)
 def omega_en_n(lat: float, h: float, v_n: np.ndarray) -> np.ndarray:
-    """Transport rate omega^n_en [rad/s] of the NED frame over the Earth (Groves eq. 5.44)."""
-    r_n, r_e = radii_of_curvature(lat)
-    out = np.empty(3)
-    out[0] = v_n[1] / (r_e + h)
-    out[1] = -v_n[0] / (r_n + h)
-    out[2] = -v_n[1] * np.tan(lat) / (r_e + h)
-    return out
+    """transport_rate as an array."""
+    return np.array(transport_rate(lat, h, v_n))
 
 
 @njit(cache=True)

@@ -16,14 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from navfusion.earth import gravity_n, omega_en_n, omega_ie_n, radii_of_curvature
-from navfusion.rotation import (
-    euler_to_quat,
-    quat_multiply,
-    quat_normalize,
-    quat_to_dcm,
-    rotvec_to_quat,
-)
+from navfusion.earth import earth_rate, normal_gravity, radii_of_curvature, transport_rate
+from navfusion.rotation import dcm_of_quat, euler_to_quat, hamilton, rotvec_quat, unit_quat
 
 LAT, LON, H, VN, VE, VD, QW = 0, 1, 2, 3, 4, 5, 6
 Q = slice(6, 10)
@@ -41,11 +35,12 @@ def _cross(a, b) -> tuple[float, float, float]:
 
 
 @njit(cache=True)
-def _matvec(m: np.ndarray, v) -> tuple[float, float, float]:
+def _matvec(m, v) -> tuple[float, float, float]:
+    # m[i][j]: a 3x3 array or the rows of rotation.dcm_of_quat
     return (
-        m[0, 0] * v[0] + m[0, 1] * v[1] + m[0, 2] * v[2],
-        m[1, 0] * v[0] + m[1, 1] * v[1] + m[1, 2] * v[2],
-        m[2, 0] * v[0] + m[2, 1] * v[1] + m[2, 2] * v[2],
+        m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+        m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+        m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
     )
 
 
@@ -54,11 +49,18 @@ def nav_frame_rate(lat: float, h: float, v_n) -> tuple[float, float, float]:
     """Rotation rate of the NED frame w.r.t. inertial space, omega_in_n = omega_ie_n + omega_en_n.
 
     Groves eqs. 5.41 and 5.44. Like the helpers below it takes 3-vectors as arrays or
-    tuples and returns a tuple, which keeps most heap allocations out of the step.
+    tuples and returns a tuple, which keeps heap allocations out of the step.
     """
-    w_ie = omega_ie_n(lat)
-    w_en = omega_en_n(lat, h, v_n)
+    w_ie = earth_rate(lat)
+    w_en = transport_rate(lat, h, v_n)
     return (w_ie[0] + w_en[0], w_ie[1] + w_en[1], w_ie[2] + w_en[2])
+
+
+@njit(cache=True)
+def _attitude(q_nb, alpha_ib_b, beta_in_n) -> tuple[float, float, float, float]:
+    q_body = rotvec_quat(alpha_ib_b)
+    q_frame = rotvec_quat((-beta_in_n[0], -beta_in_n[1], -beta_in_n[2]))
+    return unit_quat(hamilton(hamilton(q_frame, q_nb), q_body))
 
 
 @njit(cache=True)
@@ -70,15 +72,11 @@ def attitude_update(q_nb: np.ndarray, alpha_ib_b, beta_in_n) -> np.ndarray:
     for a constant rate) and the NED frame by beta_in_n = omega_in_n * dt; Groves'
     first-order (I - Omega_in_n dt) is replaced by the exact rotation about beta_in_n.
     """
-    q_body = rotvec_to_quat(alpha_ib_b)
-    q_frame = rotvec_to_quat((-beta_in_n[0], -beta_in_n[1], -beta_in_n[2]))
-    return quat_normalize(quat_multiply(quat_multiply(q_frame, q_nb), q_body))
+    return np.array(_attitude(q_nb, alpha_ib_b, beta_in_n))
 
 
 @njit(cache=True)
-def mean_specific_force_n(
-    C_bn: np.ndarray, alpha_ib_b, beta_in_n, f_ib_b
-) -> tuple[float, float, float]:
+def mean_specific_force_n(C_bn, alpha_ib_b, beta_in_n, f_ib_b) -> tuple[float, float, float]:
     """Interval-mean specific force in NED, C_bn_mean @ f_ib_b (Groves eqs. 5.84-5.86).
 
     C_bn_mean is the time mean over the interval of C_bn(t) = R(-beta t/dt) C_bn(-)
@@ -86,7 +84,8 @@ def mean_specific_force_n(
     5.84); the NED-frame rotation to second order, which extends Groves eq. 5.86 by the
     terms -(1/3)[beta x] C_bn [alpha x] + (1/6)[beta x]^2 C_bn: without them a vehicle
     at rest sees a spurious (omega_ie dt)^2 g / 6 that drives the vertical channel.
-    The map is linear in f_ib_b, which is what the ideal-IMU synthesis inverts.
+    The map is linear in f_ib_b, which is what the ideal-IMU synthesis inverts. C_bn is
+    a 3x3 array or the row tuple of rotation.dcm_of_quat.
     """
     a2 = alpha_ib_b[0] ** 2 + alpha_ib_b[1] ** 2 + alpha_ib_b[2] ** 2
     if a2 < 1e-10:
@@ -129,10 +128,10 @@ def velocity_rate(lat: float, h: float, v_n, omega_in_n) -> tuple[float, float, 
     """Gravity and Coriolis/transport terms of dv_n/dt, g_n - (omega_en_n + 2 omega_ie_n) x v_n.
 
     Groves eq. 5.54 without the specific force, with the normal gravity of Groves eqs.
-    2.134/2.139 (earth.gravity_n).
+    2.134/2.139 (earth.normal_gravity).
     """
-    w_ie = omega_ie_n(lat)
-    g = gravity_n(lat, h)
+    w_ie = earth_rate(lat)
+    g = normal_gravity(lat, h)
     cor = _cross((omega_in_n[0] + w_ie[0], omega_in_n[1] + w_ie[1], omega_in_n[2] + w_ie[2]), v_n)
     return (g[0] - cor[0], g[1] - cor[1], g[2] - cor[2])
 
@@ -159,8 +158,8 @@ def _step_into(
     """One mechanization interval from x into out (see strapdown_step)."""
     lat, lon, h = x[LAT], x[LON], x[H]
     v_old = (x[VN], x[VE], x[VD])
-    q_old = x[Q]
-    C_old = quat_to_dcm(q_old)
+    q_old = (x[QW], x[QW + 1], x[QW + 2], x[QW + 3])
+    C_old = dcm_of_quat(q_old)
     alpha = (omega_ib_b[0] * dt, omega_ib_b[1] * dt, omega_ib_b[2] * dt)
     # predictor: rates at the start of the interval; corrector: at the interval's mean state
     lat_mid, h_mid, v_mid = lat, h, v_old
@@ -186,14 +185,15 @@ def _step_into(
             0.5 * (v_old[2] + v_new[2]),
         )
     w_in = nav_frame_rate(lat_mid, h_mid, v_mid)
-    q_new = attitude_update(q_old, alpha, (w_in[0] * dt, w_in[1] * dt, w_in[2] * dt))
+    q_new = _attitude(q_old, alpha, (w_in[0] * dt, w_in[1] * dt, w_in[2] * dt))
     out[LAT] = lat_new
     out[LON] = lon_new
     out[H] = h_new
     out[VN] = v_new[0]
     out[VE] = v_new[1]
     out[VD] = v_new[2]
-    out[Q] = q_new
+    for i in range(4):
+        out[QW + i] = q_new[i]
 
 
 @njit(cache=True)

@@ -27,40 +27,58 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def hamilton(p, q) -> tuple[float, float, float, float]:
+    """Hamilton product p * q, scalar first (Groves eq. A.35), of 4-arrays or 4-tuples.
+
+    The tuple forms here (hamilton, unit_quat, rotvec_quat, dcm_of_quat) allocate nothing,
+    which is what the per-IMU-sample strapdown step needs; the array forms wrap them.
+    """
+    return (
+        p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3],
+        p[0] * q[1] + p[1] * q[0] + p[2] * q[3] - p[3] * q[2],
+        p[0] * q[2] - p[1] * q[3] + p[2] * q[0] + p[3] * q[1],
+        p[0] * q[3] + p[1] * q[2] - p[2] * q[1] + p[3] * q[0],
+    )
+
+
+@njit(cache=True)
 def quat_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product p * q, scalar first (Groves eq. A.35)."""
-    out = np.empty(4)
-    out[0] = p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3]
-    out[1] = p[0] * q[1] + p[1] * q[0] + p[2] * q[3] - p[3] * q[2]
-    out[2] = p[0] * q[2] - p[1] * q[3] + p[2] * q[0] + p[3] * q[1]
-    out[3] = p[0] * q[3] + p[1] * q[2] - p[2] * q[1] + p[3] * q[0]
-    return out
+    return np.array(hamilton(p, q))
+
+
+@njit(cache=True)
+def unit_quat(q) -> tuple[float, float, float, float]:
+    """Unit quaternion with non-negative scalar part, as a tuple."""
+    n = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+    s = 1.0 / n if q[0] >= 0.0 else -1.0 / n
+    return (q[0] * s, q[1] * s, q[2] * s, q[3] * s)
 
 
 @njit(cache=True)
 def quat_normalize(q: np.ndarray) -> np.ndarray:
     """Unit quaternion with non-negative scalar part."""
-    n = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
-    s = 1.0 / n if q[0] >= 0.0 else -1.0 / n
-    return q * s
+    return np.array(unit_quat(q))
+
+
+@njit(cache=True)
+def rotvec_quat(rv) -> tuple[float, float, float, float]:
+    """Quaternion of a rotation vector (axis times angle) (Groves eq. 2.40), as a tuple."""
+    angle = np.sqrt(rv[0] ** 2 + rv[1] ** 2 + rv[2] ** 2)
+    if angle < 1e-8:
+        # second-order series avoids 0/0 and is exact to double precision here
+        w = 1.0 - angle * angle / 8.0
+        k = 0.5 - angle * angle / 48.0
+    else:
+        w = np.cos(0.5 * angle)
+        k = np.sin(0.5 * angle) / angle
+    return (w, k * rv[0], k * rv[1], k * rv[2])
 
 
 @njit(cache=True)
 def rotvec_to_quat(rv: np.ndarray) -> np.ndarray:
     """Quaternion of a rotation vector (axis times angle) (Groves eq. 2.40)."""
-    angle = np.sqrt(rv[0] ** 2 + rv[1] ** 2 + rv[2] ** 2)
-    out = np.empty(4)
-    if angle < 1e-8:
-        # second-order series avoids 0/0 and is exact to double precision here
-        out[0] = 1.0 - angle * angle / 8.0
-        k = 0.5 - angle * angle / 48.0
-    else:
-        out[0] = np.cos(0.5 * angle)
-        k = np.sin(0.5 * angle) / angle
-    out[1] = k * rv[0]
-    out[2] = k * rv[1]
-    out[3] = k * rv[2]
-    return out
+    return np.array(rotvec_quat(rv))
 
 
 @njit(cache=True)
@@ -76,20 +94,20 @@ def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def dcm_of_quat(q):
+    """DCM C_bn of quaternion q_nb (Groves eq. 2.34) as a tuple of its three rows."""
+    a, b, c, d = q[0], q[1], q[2], q[3]
+    return (
+        (a * a + b * b - c * c - d * d, 2.0 * (b * c - a * d), 2.0 * (b * d + a * c)),
+        (2.0 * (b * c + a * d), a * a - b * b + c * c - d * d, 2.0 * (c * d - a * b)),
+        (2.0 * (b * d - a * c), 2.0 * (c * d + a * b), a * a - b * b - c * c + d * d),
+    )
+
+
+@njit(cache=True)
 def quat_to_dcm(q: np.ndarray) -> np.ndarray:
     """DCM C_bn of quaternion q_nb (Groves eq. 2.34)."""
-    a, b, c, d = q[0], q[1], q[2], q[3]
-    out = np.empty((3, 3))
-    out[0, 0] = a * a + b * b - c * c - d * d
-    out[0, 1] = 2.0 * (b * c - a * d)
-    out[0, 2] = 2.0 * (b * d + a * c)
-    out[1, 0] = 2.0 * (b * c + a * d)
-    out[1, 1] = a * a - b * b + c * c - d * d
-    out[1, 2] = 2.0 * (c * d - a * b)
-    out[2, 0] = 2.0 * (b * d - a * c)
-    out[2, 1] = 2.0 * (c * d + a * b)
-    out[2, 2] = a * a - b * b - c * c + d * d
-    return out
+    return np.array(dcm_of_quat(q))
 
 
 @njit(cache=True)
