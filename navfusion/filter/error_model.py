@@ -12,7 +12,7 @@ differentiate dN = (R_N + h) dlat and dE = (R_E + h) cos(lat) dlon along the tra
 which adds the small frame-rotation terms (-v_D dN / (R_N+h), ...); R_N, R_E are held
 differentiated too (Groves holds them constant; the terms are 0.3 % of the transport
 rate). Gravity's height gradient is the exact derivative
-of earth.gravity_n. The model is checked against numerical differentiation of the
+of earth.normal_gravity. The model is checked against numerical differentiation of the
 continuous strapdown equations in tests/test_filter_error_model.py.
 """
 
@@ -21,12 +21,19 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from navfusion.earth import E2, OMEGA_IE, gravity_n, omega_en_n, omega_ie_n, radii_of_curvature
-from navfusion.rotation import quat_to_dcm
+from navfusion.earth import (
+    E2,
+    OMEGA_IE,
+    earth_rate,
+    normal_gravity,
+    radii_of_curvature,
+    transport_rate,
+)
+from navfusion.rotation import dcm_of_quat
 
 
 @njit(cache=True)
-def _put_skew(F: np.ndarray, r: int, c: int, v: np.ndarray, sign: float) -> None:
+def _put_skew(F: np.ndarray, r: int, c: int, v, sign: float) -> None:
     """F[r:r+3, c:c+3] += sign * [v x]."""
     F[r, c + 1] += -sign * v[2]
     F[r, c + 2] += sign * v[1]
@@ -55,19 +62,21 @@ def system_matrix(
 
     Only the 15 navigation and IMU-bias states are coupled; every augmented state is its
     own first-order process (a diagonal entry of F or none), which the propagation
-    exploits (navfusion.filter.eskf.discretize_blocks).
+    exploits (navfusion.filter.eskf.discretize_blocks). Vectors and C_bn are tuples
+    (earth, rotation) and the products loops: F is rebuilt at every covariance epoch, and
+    in the smoother again, so its temporaries would cost more than its arithmetic.
     """
     F[:, :] = 0.0
     lat, h = x_nav[0], x_nav[2]
     v = x_nav[3:6]
-    C = quat_to_dcm(x_nav[6:10])
+    C = dcm_of_quat(x_nav[6:10])
     r_n, r_e = radii_of_curvature(lat)
     rn, re = r_n + h, r_e + h
     sl, cl = np.sin(lat), np.cos(lat)
     tl = sl / cl
     vn, ve, vd = v[0], v[1], v[2]
-    w_ie = omega_ie_n(lat)
-    w_en = omega_en_n(lat, h, v)
+    w_ie = earth_rate(lat)
+    w_en = transport_rate(lat, h, v)
 
     # partials of omega_ie and omega_en w.r.t. position errors (dN, dE, dD), columns
     n_ie = np.zeros((3, 3))
@@ -102,36 +111,43 @@ def system_matrix(
     F[1, 2] = ve / re
 
     # velocity rows (Groves section 14.2.4)
-    f_n = C @ f_ib_b
+    f_n = (
+        C[0][0] * f_ib_b[0] + C[0][1] * f_ib_b[1] + C[0][2] * f_ib_b[2],
+        C[1][0] * f_ib_b[0] + C[1][1] * f_ib_b[1] + C[1][2] * f_ib_b[2],
+        C[2][0] * f_ib_b[0] + C[2][1] * f_ib_b[1] + C[2][2] * f_ib_b[2],
+    )
     _put_skew(F, 3, 6, f_n, -1.0)
     for i in range(3):
         for j in range(3):
-            F[3 + i, 9 + j] = -C[i, j]
-    _put_skew(F, 3, 3, 2.0 * w_ie + w_en, -1.0)
+            F[3 + i, 9 + j] = -C[i][j]
+    _put_skew(F, 3, 3, (2.0 * w_ie[0] + w_en[0], 2.0 * w_ie[1] + w_en[1],
+                        2.0 * w_ie[2] + w_en[2]), -1.0)  # fmt: skip
     # v x (2 d omega_ie + d omega_en): Coriolis and transport-rate errors
-    vx = np.zeros((3, 3))
-    _put_skew(vx, 0, 0, v, 1.0)
-    dpos = vx @ (2.0 * n_ie + n_en)
-    dvel = vx @ m_v
+    vx = ((0.0, -vd, ve), (vd, 0.0, -vn), (-ve, vn, 0.0))
     for i in range(3):
         for j in range(3):
-            F[3 + i, j] += dpos[i, j]
-            F[3 + i, 3 + j] += dvel[i, j]
-    # gravity: exact height gradient of the quadratic in h of earth.gravity_n, and its
+            dpos = 0.0
+            dvel = 0.0
+            for k in range(3):
+                dpos += vx[i][k] * (2.0 * n_ie[k, j] + n_en[k, j])
+                dvel += vx[i][k] * m_v[k, j]
+            F[3 + i, j] += dpos
+            F[3 + i, 3 + j] += dvel
+    # gravity: exact height gradient of the quadratic in h of earth.normal_gravity, and its
     # latitude gradient (Groves keeps only the former)
-    dg_dh = gravity_n(lat, h + 0.5) - gravity_n(lat, h - 0.5)
-    dg_dlat = (gravity_n(lat + 1e-5, h) - gravity_n(lat - 1e-5, h)) / 2e-5
+    g_up, g_dn = normal_gravity(lat, h + 0.5), normal_gravity(lat, h - 0.5)
+    g_n, g_s = normal_gravity(lat + 1e-5, h), normal_gravity(lat - 1e-5, h)
     for i in range(3):
-        F[3 + i, 2] += -dg_dh[i]
-        F[3 + i, 0] += dg_dlat[i] / rn
+        F[3 + i, 2] += -(g_up[i] - g_dn[i])
+        F[3 + i, 0] += (g_n[i] - g_s[i]) / 2e-5 / rn
 
     # attitude rows (Groves section 14.2.4): psi' = -[w_in x] psi - d w_in - C d b_g
-    _put_skew(F, 6, 6, w_ie + w_en, -1.0)
+    _put_skew(F, 6, 6, (w_ie[0] + w_en[0], w_ie[1] + w_en[1], w_ie[2] + w_en[2]), -1.0)
     for i in range(3):
         for j in range(3):
             F[6 + i, j] = -(n_ie[i, j] + n_en[i, j])
             F[6 + i, 3 + j] = -m_v[i, j]
-            F[6 + i, 12 + j] = -C[i, j]
+            F[6 + i, 12 + j] = -C[i][j]
 
     # first-order Gauss-Markov biases (Groves section 14.2, with a finite correlation time)
     for i in range(3):
