@@ -157,7 +157,7 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solut
     if smooth:
         dxs, var_s = rts_segments(
             schedule.restarts, fwd.X_e, fwd.means, t, schedule.epoch_index, fwd.kept,
-            fwd.P_store, fwd.corrections, model.q, model.augmented, model.tau,
+            fwd.P_store, fwd.corrections, model.q, model.augmented, model.tau, fwd.T_store,
         )  # fmt: skip
         monitor.check_variances(var_s, t[schedule.epoch_index[fwd.kept]], "smoother")
         x_out, nominal_out = apply_corrections(

@@ -203,6 +203,21 @@ def test_smoothing_improves_a_dvl_gap():
     assert fwd.metrics["streams"]["dvl"]["refused"]["no_lock"] == 800
 
 
+def test_kept_transitions_give_the_smoother_it_would_rebuild(monkeypatch):
+    """The forward pass's kept transitions (composed across the gap's unaided 0.1 s
+    epochs) are the numbers the smoother rebuilds without them: the tracks are identical."""
+    from navfusion.filter import forward
+
+    mission = synthetic_mission(
+        duration=120.0, rate=50.0, dvl_gap=(30.0, 90.0), streams=("dvl", "depth"), seed=3
+    )
+    kept = process(mission, filter="ins-dvl", smooth=True)
+    monkeypatch.setattr(forward, "SMOOTHER_STORE_MB", 0.0)
+    rebuilt = process(mission, filter="ins-dvl", smooth=True)
+    pd.testing.assert_frame_equal(kept.solution, rebuilt.solution, check_exact=True)
+    pd.testing.assert_frame_equal(kept.sigmas, rebuilt.sigmas, check_exact=True)
+
+
 def test_reacquisition_after_outliers_and_missing_imu_rows():
     mission = synthetic_mission(duration=80.0, rate=50.0, streams=("depth", "usbl"), seed=4)
     usbl = mission.get("usbl").copy()

@@ -185,17 +185,84 @@ def transition_product(Phi_c: np.ndarray, d: np.ndarray, M: np.ndarray) -> np.nd
 
 
 @njit(cache=True)
+def _live_columns(H: np.ndarray) -> np.ndarray:
+    """The columns of H holding a non-zero: an aid's Jacobian touches a few states."""
+    m, n = H.shape
+    cols = np.empty(n, np.int64)
+    c = 0
+    for j in range(n):
+        for i in range(m):
+            if H[i, j] != 0.0:
+                cols[c] = j
+                c += 1
+                break
+    return cols[:c]
+
+
+@njit(cache=True)
+def _cholesky_solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """S^-1 B for the small symmetric positive-definite S (m, m) and B (m, k), by Cholesky.
+
+    A non-positive-definite S gives NaN, which the gate refuses (NaN is not <= its
+    threshold) and the covariance check stops on: never a silent number.
+    """
+    m = S.shape[0]
+    L = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            acc = S[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = np.sqrt(acc) if i == j else acc / L[j, j]
+    X = B.copy()
+    k_cols = X.shape[1]
+    for i in range(m):  # L Y = B
+        for k in range(i):
+            for c in range(k_cols):
+                X[i, c] -= L[i, k] * X[k, c]
+        for c in range(k_cols):
+            X[i, c] /= L[i, i]
+    for i in range(m - 1, -1, -1):  # L^T X = Y
+        for k in range(i + 1, m):
+            for c in range(k_cols):
+                X[i, c] -= L[k, i] * X[k, c]
+        for c in range(k_cols):
+            X[i, c] /= L[i, i]
+    return X
+
+
+@njit(cache=True)
 def innovation_covariance(P: np.ndarray, H: np.ndarray, R: np.ndarray):
-    """S = H P H^T + R and P H^T (innovation covariance, Groves section 3.2.2)."""
-    PHt = P @ H.T
-    S = H @ PHt + R
+    """S = H P H^T + R and P H^T (innovation covariance, Groves section 3.2.2), summed over
+    the columns H touches only."""
+    n = P.shape[0]
+    m = H.shape[0]
+    cols = _live_columns(H)
+    PHt = np.empty((n, m))
+    for i in range(n):
+        for a in range(m):
+            acc = 0.0
+            for j in cols:
+                acc += P[i, j] * H[a, j]
+            PHt[i, a] = acc
+    S = np.empty((m, m))
+    for a in range(m):
+        for b in range(m):
+            acc = R[a, b]
+            for j in cols:
+                acc += H[a, j] * PHt[j, b]
+            S[a, b] = acc
     return 0.5 * (S + S.T), PHt
 
 
 @njit(cache=True)
 def normalized_innovation_squared(nu: np.ndarray, S: np.ndarray) -> float:
     """NIS = nu^T S^-1 nu, chi-square with dim(nu) degrees of freedom when consistent."""
-    return float(nu @ np.linalg.solve(S, nu))
+    y = _cholesky_solve(S, nu.reshape(-1, 1).copy())
+    acc = 0.0
+    for a in range(nu.shape[0]):
+        acc += nu[a] * y[a, 0]
+    return acc
 
 
 @njit(cache=True)
@@ -244,34 +311,29 @@ def joseph_update(
 ) -> np.ndarray:
     """Kalman update of P in place in Joseph form; returns the error-state estimate K nu.
 
-    P(+) = (I - K H) P (I - K H)^T + K R K^T (Joseph form, Groves section 3.3), evaluated
-    without n x n x n products: with A = I - K H, A P = P - K (P H^T)^T and
-    (A P) A^T = A P - (A P H^T) K^T; loops over one n x n work array, O(n^2 m), since
-    the n x n temporaries of the matrix expressions cost more than the arithmetic.
+    P(+) = (I - K H) P (I - K H)^T + K R K^T (Joseph form, Groves section 3.3), expanded
+    for any gain K as P - K (P H^T)^T - (P H^T) K^T + K S K^T with S = H P H^T + R: the
+    same matrix without n x n x n products, O(n^2 m) on the upper triangle, mirrored.
     """
     n, m = PHt.shape
-    K = np.linalg.solve(S, np.ascontiguousarray(PHt.T)).T.copy()
-    KR = K @ R
-    AP = np.empty((n, n))
+    K = np.ascontiguousarray(_cholesky_solve(S, np.ascontiguousarray(PHt.T)).T)
+    KS = np.zeros((n, m))
     for i in range(n):
-        for j in range(n):
-            acc = P[i, j]
-            for a in range(m):
-                acc -= K[i, a] * PHt[j, a]
-            AP[i, j] = acc
-    APHt = AP @ np.ascontiguousarray(H.T)
-    for i in range(n):
-        for j in range(n):
-            acc = AP[i, j]
-            for a in range(m):
-                acc += KR[i, a] * K[j, a] - APHt[i, a] * K[j, a]
-            AP[i, j] = acc
+        for a in range(m):
+            for b in range(m):
+                KS[i, a] += K[i, b] * S[b, a]
     for i in range(n):
         for j in range(i, n):
-            v = 0.5 * (AP[i, j] + AP[j, i])
-            P[i, j] = v
-            P[j, i] = v
-    return K @ nu
+            acc = P[i, j]
+            for a in range(m):
+                acc += (KS[i, a] - PHt[i, a]) * K[j, a] - K[i, a] * PHt[j, a]
+            P[i, j] = acc
+            P[j, i] = acc
+    dx = np.zeros(n)
+    for i in range(n):
+        for a in range(m):
+            dx[i] += K[i, a] * nu[a]
+    return dx
 
 
 @njit(cache=True)
@@ -361,6 +423,58 @@ def unpack_upper(packed: np.ndarray, n: int) -> np.ndarray:
 
 
 @njit(cache=True)
+def compose_transitions(Phi_c, Qd_c, d, qd, Phi_s, Qd_s, d_s, qd_s):
+    """The blockwise transition and noise of two steps in sequence, first (Phi_c, Qd_c, d,
+    qd) then (Phi_s, Qd_s, d_s, qd_s): Phi = Phi_s Phi, Qd = Phi_s Qd Phi_s^T + Qd_s,
+    qd = d_s^2 qd + qd_s, d = d_s d (discretize_blocks' blocks), Qd symmetrized."""
+    Qd = Phi_s @ Qd_c @ Phi_s.T + Qd_s
+    return Phi_s @ Phi_c, 0.5 * (Qd + Qd.T), d_s * d, d_s * d_s * qd + qd_s
+
+
+@njit(cache=True)
+def transition_width(n: int) -> int:
+    """Length of a row of the transition store: Phi_c, the upper triangle of Qd_c, d, qd."""
+    return N_CORE * N_CORE + N_CORE * (N_CORE + 1) // 2 + 2 * (n - N_CORE)
+
+
+@njit(cache=True)
+def write_transition(row, Phi_c, Qd_c, d, qd) -> None:
+    """One row of the transition store (transition_width)."""
+    c = N_CORE * N_CORE
+    row[:c] = Phi_c.ravel()
+    pack_upper(Qd_c, row[c : c + N_CORE * (N_CORE + 1) // 2])
+    c += N_CORE * (N_CORE + 1) // 2
+    m = d.shape[0]
+    row[c : c + m] = d
+    row[c + m : c + 2 * m] = qd
+
+
+@njit(cache=True)
+def read_transition(row, n: int):
+    """(Phi_c, Qd_c, d, qd) of a row that write_transition wrote."""
+    c = N_CORE * N_CORE
+    Phi_c = row[:c].copy().reshape(N_CORE, N_CORE)
+    Qd_c = unpack_upper(row[c : c + N_CORE * (N_CORE + 1) // 2], N_CORE)
+    c += N_CORE * (N_CORE + 1) // 2
+    m = n - N_CORE
+    return Phi_c, Qd_c, row[c : c + m].copy(), row[c + m : c + 2 * m].copy()
+
+
+@njit(cache=True)
+def keep_transition(e, Phi_c, Qd_c, d, qd, slot, next_slot, T_store) -> None:
+    """Compose epoch e's step into the transition of the next smoother epoch (next_slot[e]),
+    starting afresh after a smoother epoch; nothing without a store (T_store has no rows)."""
+    if T_store.shape[0] == 0:
+        return
+    row = T_store[next_slot[e]]
+    if slot[e - 1] >= 0:
+        write_transition(row, Phi_c, Qd_c, d, qd)
+    else:
+        Phi_a, Qd_a, d_a, qd_a = read_transition(row, N_CORE + d.shape[0])
+        write_transition(row, *compose_transitions(Phi_a, Qd_a, d_a, qd_a, Phi_c, Qd_c, d, qd))
+
+
+@njit(cache=True)
 def store_epoch(e: int, P: np.ndarray, nominal: np.ndarray, variances: np.ndarray,
                 nominal_store: np.ndarray, P_store: np.ndarray,
                 slot: np.ndarray) -> None:  # fmt: skip
@@ -394,6 +508,8 @@ def advance(
     nominal_store: np.ndarray,
     P_store: np.ndarray,
     slot: np.ndarray,
+    next_slot: np.ndarray,
+    T_store: np.ndarray,
 ) -> None:
     """Forward time update from epoch e0 to epoch e1 (no measurements in between).
 
@@ -402,7 +518,8 @@ def advance(
     rates, exact blockwise discretization and P propagation (discretize_blocks,
     propagate_blocks). Keeps per epoch the nominal state X_e, the interval means
     (omega_ib_b, f_ib_b) the smoother rebuilds F from, the corrected gyro sample at the
-    epoch (omega_e, for lever arms), and store_epoch's diag(P), nominal states and P.
+    epoch (omega_e, for lever arms), store_epoch's diag(P), nominal states and P, and,
+    when T_store has rows, the transitions between smoother epochs (keep_transition).
     """
     n = P.shape[0]
     F = np.zeros((n, n))
@@ -419,5 +536,6 @@ def advance(
         omega_e[e] = omega
         Phi_c, Qd_c, d, qd = discretize_blocks(F, q, dt)
         propagate_blocks(P, Phi_c, Qd_c, d, qd)
+        keep_transition(e, Phi_c, Qd_c, d, qd, slot, next_slot, T_store)
         decay_nominal(nominal, dt, tau, d)
         store_epoch(e, P, nominal, variances, nominal_store, P_store, slot)

@@ -19,7 +19,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from navfusion.aiding.base import ITEM_WIDTH, PARAMS_WIDTH, REASONS
-from navfusion.filter.eskf import advance, store_epoch
+from navfusion.filter.eskf import advance, store_epoch, transition_width
 from navfusion.filter.gating import gate_states
 from navfusion.filter.health import (
     PROBLEMS,
@@ -37,6 +37,11 @@ PROGRESS_MIN_GROUPS = 1000  # runs shorter than this finish before a bar is wort
 CHUNK_GROUPS = 5000  # groups per compiled call: the progress bar moves between calls
 
 
+# The smoother rebuilds each transition (Phi, Qd) between its epochs unless the forward
+# pass kept it; it keeps them when its covariance and transition stores together fit in
+# this many MB (an hour of `full` needs 160 MB; four hours would need 640 MB, so a long
+# mission rebuilds them instead and needs no more memory than before)
+SMOOTHER_STORE_MB = 512.0
 TICK_TOLERANCE = 1e-6  # s: t[k0] + j * interval computed in floating point misses rows by ulps
 
 
@@ -149,7 +154,9 @@ class ForwardPass:
     nominal_store (E, n), corrections (E, n) fed back; when smoothing, P_store
     (K, n (n + 1) / 2) the posterior covariances at the K smoother epochs ``kept``
     (Schedule.smoother_epochs; upper triangles, eskf.pack_upper), ``slot`` mapping an
-    epoch to its row. Nothing is kept per IMU sample.
+    epoch to its row, and, within SMOOTHER_STORE_MB, T_store (K, eskf.transition_width)
+    the transition from each smoother epoch's predecessor (eskf.keep_transition), which
+    the smoother would otherwise rebuild. Nothing is kept per IMU sample.
     ``monitor`` checks P after every propagation span and update (navfusion.filter.health:
     NaN always; symmetry and definiteness, after every epoch, in debug mode);
     ``restart(k, x_held, gap_s, P_held) -> (x_nav, sigma)`` gives the state to restart
@@ -180,6 +187,12 @@ class ForwardPass:
         self.slot = np.full(E, -1, np.int64)
         self.slot[self.kept] = np.arange(len(self.kept))
         self.P_store = np.empty((len(self.kept), n * (n + 1) // 2))
+        # next_slot[e]: the row of the first smoother epoch at or after e
+        self.next_slot = np.minimum(np.searchsorted(self.kept, np.arange(E)),
+                                    max(len(self.kept) - 1, 0)).astype(np.int64)  # fmt: skip
+        width = transition_width(n)
+        fits = (self.P_store.shape[1] + width) * len(self.kept) * 8 <= SMOOTHER_STORE_MB * 2**20
+        self.T_store = np.empty((len(self.kept) if fits else 0, width))
         self.corrections = np.zeros((E, n))
         self.updated = np.zeros(E, bool)
         self._store(0)
@@ -205,7 +218,7 @@ class ForwardPass:
             advance(self.X_e, self.means, self.omega_e, self.t, self.gyro, self.accel,
                     self.schedule.epoch_index, e, end, self.P, self.nominal, m.q, m.augmented,
                     m.tau, self.variances, self.nominal_store, self.P_store,
-                    self.slot)  # fmt: skip
+                    self.slot, self.next_slot, self.T_store)  # fmt: skip
             self.monitor.check(self.P, self.t[self.schedule.epoch_index[end]], "propagation")
 
     def _restart(self, g: int) -> None:
@@ -258,9 +271,9 @@ class ForwardPass:
                 self.X_e, self.means, self.omega_e, self.t, self.gyro, self.accel,
                 s.epoch_index, self.P, self.nominal, self.model.q, self.model.augmented,
                 self.model.tau, self.variances, self.nominal_store, self.P_store, self.slot,
-                self.corrections, self.updated, s.aid, s.row, s.t, threshold, *pack,
-                reacquire_after, outage, gate_state, indices, *grid_args, self.monitor.debug,
-                self.code, self.nis, reacquired,
+                self.next_slot, self.T_store, self.corrections, self.updated, s.aid, s.row,
+                s.t, threshold, *pack, reacquire_after, outage, gate_state, indices,
+                *grid_args, self.monitor.debug, self.code, self.nis, reacquired,
             )  # fmt: skip
             if fail_j != -1:
                 self._fail(fail_j, problem, state, epoch, aids)

@@ -33,7 +33,7 @@ PROPAGATION = -2  # fail_j of a failure in a time update
 @njit(cache=True)
 def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
          X_e, means, omega_e, t, gyro, accel, epoch_index, P, nominal, q, augmented, tau,
-         variances, nominal_store, P_store, slot, corrections, updated,
+         variances, nominal_store, P_store, slot, next_slot, T_store, corrections, updated,
          q_aid, q_row, q_t, threshold, kinds, items, item_start, spans, span_start, params,
          reacq, reacquire_after, outage, gate_state, layout_idx, top, thickness, debug,
          code, nis_out, reacquired):  # fmt: skip
@@ -46,7 +46,8 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
         for e_step in range(e_prev, e):
             last = e if not debug else e_step + 1
             advance(X_e, means, omega_e, t, gyro, accel, epoch_index, e_step, last, P, nominal,
-                    q, augmented, tau, variances, nominal_store, P_store, slot)  # fmt: skip
+                    q, augmented, tau, variances, nominal_store, P_store, slot, next_slot,
+                    T_store)  # fmt: skip
             problem, state = covariance_problem(P, debug)
             if problem:
                 return g, e_prev, PROPAGATION, problem, state, last
