@@ -279,12 +279,7 @@ def compress_measurement(nu: np.ndarray, H: np.ndarray, variance: np.ndarray):
     Returns (nu_c, H_c, R_c, residual); (nu, H, R, 0) when nothing is gained.
     """
     m, n = H.shape
-    live = np.zeros(n, np.bool_)
-    for i in range(m):
-        for j in range(n):
-            if H[i, j] != 0.0:
-                live[j] = True
-    cols = np.flatnonzero(live)
+    cols = _live_columns(H)
     c = cols.shape[0]
     if c >= m:
         return nu, H, np.diag(variance), 0.0
