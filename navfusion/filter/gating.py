@@ -93,14 +93,22 @@ class Gate:
         return VERDICTS[verdict]
 
 
-def inflate(P: np.ndarray, states: slice, nu: np.ndarray) -> None:
-    """Add |nu|^2 to the variances of ``states`` so the innovation becomes plausible.
+@njit(cache=True)
+def inflate_variances(P: np.ndarray, start: int, stop: int, amount: float) -> None:
+    """Add ``amount`` (|nu|^2 of the innovation) to the variances of states start..stop-1
+    so the innovation becomes plausible.
 
     Adding a positive multiple of the identity keeps P symmetric positive definite and
     leaves the cross-covariances (what the other states know) as they were.
     """
-    idx = np.arange(P.shape[0])[states]
-    P[idx, idx] += float(nu @ nu)
+    for i in range(start, stop):
+        P[i, i] += amount
+
+
+def inflate(P: np.ndarray, states: slice, nu: np.ndarray) -> None:
+    """inflate_variances of the slice ``states`` by |nu|^2."""
+    start, stop, _ = states.indices(P.shape[0])
+    inflate_variances(P, start, stop, float(nu @ nu))
 
 
 @dataclass

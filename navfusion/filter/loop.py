@@ -23,7 +23,7 @@ from navfusion.filter.eskf import (
     innovation_covariance,
     store_epoch,
 )
-from navfusion.filter.gating import LAST_REFUSED, gate_verdict
+from navfusion.filter.gating import LAST_REFUSED, gate_verdict, inflate_variances
 from navfusion.filter.health import covariance_problem
 
 NOT_RUN, USED, GATED = -1, 100, 101  # measurement outcomes besides the models' refusals
@@ -79,8 +79,7 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
                 continue
             if verdict == 2:
                 # the filter, not the sensor, is likely wrong: inflate and use it
-                for i in range(reacq[a, 0], reacq[a, 1]):
-                    P[i, i] += nu_sq
+                inflate_variances(P, reacq[a, 0], reacq[a, 1], nu_sq)
                 problem, state = covariance_problem(P, debug)  # an absurd reading inflates to inf
                 if problem:
                     return g, e_prev, j, problem, state, e
