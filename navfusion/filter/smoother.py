@@ -153,7 +153,7 @@ def rts_segments(restarts, X_e, means, t, epoch_index, kept, P_store, correction
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
         dxs[a:b], var[a:b] = rts_backward(
             X_e, means, t, epoch_index, kept[a:b], P_store[a:b], corrections, q, augmented, tau,
-            T_store[a:b] if len(T_store) else T_store,
+            T_store[a:b],  # no rows stay no rows
         )  # fmt: skip
     return dxs, var
 
