@@ -139,9 +139,7 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solut
     monitor = CovarianceMonitor(layout.names, debug)
     fwd = ForwardPass(t, gyro, accel, init, model, layout.n, schedule, store_covariance=smooth,
                       monitor=monitor, restart=GapRestart(mission, config, t, accel))  # fmt: skip
-    profile = config.states.current_profile
-    reacquisitions = fwd.run(aids, gates, accounts, progress,
-                             grid_args(profile.grid() if profile else None))  # fmt: skip
+    reacquisitions = fwd.run(aids, gates, accounts, progress, grid_args(config.profile_grid()))
     fwd.release_imu()
     del gyro, accel  # the smoother and the outputs read only the per-epoch records
     for name in derived_sources(aids) & accounts.keys():  # read whole by the vehicle model
@@ -172,11 +170,9 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solut
     datum = mission.settings.datum
     current = sigma_current = currents = None
     if layout.has_current:
-        profile = config.states.current_profile
         current, sigma_current = vehicle_current(
-            layout, profile.grid() if profile else None, nominal_out, var_out,
-            datum.height - x_out[:, 2],
-        )  # fmt: skip
+            layout, config.profile_grid(), nominal_out, var_out, datum.height - x_out[:, 2]
+        )
         currents = pd.DataFrame({
             "t": t[rows], "method": "filter",
             "current_n": current[:, 0], "current_e": current[:, 1], "current_d": current[:, 2],

@@ -15,7 +15,7 @@ from navfusion.aiding.adcp import AdcpAid
 from navfusion.aiding.base import Aid
 from navfusion.aiding.current_fix import CurrentFixAid
 from navfusion.aiding.depth import DepthAid
-from navfusion.aiding.dvl import DvlAid
+from navfusion.aiding.dvl import DvlAid, bottom_lock
 from navfusion.aiding.gnss import GnssAid
 from navfusion.aiding.model_velocity import ModelVelocityAid, imu_model_inputs, rls_params
 from navfusion.aiding.usbl import UsblAid
@@ -67,16 +67,11 @@ def _gnss(df, mission, config, layout):
     )
 
 
-def _grid(config):
-    profile = config.states.current_profile
-    return profile.grid() if profile is not None else None
-
-
 def _adcp(df, mission, config, layout):
     c = config.aiding.adcp
     return AdcpAid(
         df, c.sigma, max(c.min_range, mission.settings.adcp.blanking), c.stride, c.max_bins,
-        c.directions, mission.settings.datum.height, layout, _grid(config),
+        c.directions, mission.settings.datum.height, layout, config.profile_grid(),
     )  # fmt: skip
 
 
@@ -125,7 +120,7 @@ def _model_velocity(mission, config, layout):
         params, _, _ = rls_params(params, inputs, dvl, mission.get("adcp"), c.forgetting)
     return ModelVelocityAid.from_inputs(
         params, inputs, c.rate, sigma=c.sigma, datum_height=mission.settings.datum.height,
-        layout=layout, grid=_grid(config),
+        layout=layout, grid=config.profile_grid(),
     )  # fmt: skip
 
 
@@ -163,13 +158,10 @@ def _current_fix(method):
         if table is None or not len(table):
             return None
         dvl = mission.get("dvl")
-        lock = None
-        if dvl is not None:
-            locked = dvl[["vx", "vy", "vz"]].notna().all(axis=1).to_numpy()
-            lock = dvl["t"].to_numpy(float)[locked]
+        lock = dvl["t"].to_numpy(float)[bottom_lock(dvl)] if dvl is not None else None
         return CurrentFixAid(
             method, table, c.sigma, c.interval, mission.settings.datum.height, layout,
-            _grid(config), lock, c.max_lock_age, c.lock_settle_time,
+            config.profile_grid(), lock, c.max_lock_age, c.lock_settle_time,
         )  # fmt: skip
 
     return build

@@ -63,11 +63,7 @@ class AdcpAid(Aid):
         bins = np.c_[vel[idx], (sign * rng)[idx]]
         self.pack(bins, sigma**2, datum_height, spans=np.c_[starts, counts])
         self.grid_args = grid_args(grid)
-        self.reacquire = (
-            slice(layout.current_profile, layout.current_profile + 2 * layout.n_layers)
-            if layout.current_profile >= 0
-            else slice(3, 6)
-        )
+        self.reacquire = layout.profile if layout.current_profile >= 0 else slice(3, 6)
         self.dof = 3
 
     def row_dof(self, rows: np.ndarray) -> np.ndarray:

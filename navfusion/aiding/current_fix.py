@@ -43,9 +43,7 @@ class CurrentFixAid(Aid):
         self.grid_args = grid_args(grid)
         self.samples = np.ones(len(self.t), np.int64)
         self.reacquire = (
-            slice(layout.current, layout.current + 3)
-            if layout.current >= 0
-            else slice(layout.current_profile, layout.current_profile + 2 * layout.n_layers)
+            slice(layout.current, layout.current + 3) if layout.current >= 0 else layout.profile
         )
 
 

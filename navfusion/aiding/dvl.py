@@ -41,6 +41,12 @@ class DvlAid(Aid):
         self.pack(v_b, *np.asarray(lever_arm, dtype=float), sigma**2, max_speed)
 
 
+def bottom_lock(dvl) -> np.ndarray:
+    """The dvl stream's rows with bottom lock: a whole velocity (the contract's no-lock
+    row is an empty one)."""
+    return dvl[["vx", "vy", "vz"]].notna().all(axis=1).to_numpy()
+
+
 @njit(cache=True)
 def _bottom_track(z, x_nav, nominal, omega_ib_b, lever_b, lever_skew, n, i_scale, i_mis, i_bias):
     """Innovation and Jacobian of the bottom-track model of DvlAid (compiled: 5 Hz for hours)."""

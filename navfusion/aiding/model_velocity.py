@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 from navfusion.aiding.base import MODEL_VELOCITY, Aid
+from navfusion.aiding.dvl import bottom_lock
 from navfusion.filter.states import ProfileGrid, StateLayout, current_at, grid_args
 from navfusion.model import (
     ThreeDofParams,
@@ -61,8 +62,7 @@ def rls_params(template: ThreeDofParams, inputs, dvl, adcp, forgetting: float):
     """
     t = inputs[0]
     v_b = np.column_stack([np.interp(t, dvl["t"], dvl[c]) for c in ("vx", "vy", "vz")])
-    lock = dvl[["vx", "vy", "vz"]].notna().all(axis=1).to_numpy()
-    locked = np.interp(t, dvl["t"], lock.astype(float)) > 0.999
+    locked = np.interp(t, dvl["t"], bottom_lock(dvl).astype(float)) > 0.999
     if adcp is not None and len(adcp):
         near = adcp[adcp["bin"] <= 2].dropna(subset=["vx", "vy", "vz"])
         water = near.groupby("t")[["vx", "vy", "vz"]].mean()

@@ -255,6 +255,11 @@ class FilterConfig(_Strict):
     aiding: AidingConfig = AidingConfig()
     initialization: InitializationConfig = InitializationConfig()
 
+    def profile_grid(self) -> ProfileGrid | None:
+        """The current profile's layer grid, None without a profile."""
+        profile = self.states.current_profile
+        return profile.grid() if profile is not None else None
+
     def layout(self) -> StateLayout:
         """The error-state layout this configuration declares."""
         s = self.states

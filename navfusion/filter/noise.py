@@ -112,7 +112,7 @@ class ProcessModel:
         if layout.dvl_bias != ABSENT:
             sigma0[layout.dvl_bias : layout.dvl_bias + 3] = states.dvl_bias.sigma
         if layout.current_profile != ABSENT:
-            layers = slice(layout.current_profile, layout.current_profile + 2 * layout.n_layers)
+            layers = layout.profile
             if prof.correlation_time:  # Gauss-Markov with steady-state sigma
                 q[layers] = 2.0 * prof.sigma**2 / prof.correlation_time
             else:

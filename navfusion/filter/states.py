@@ -104,6 +104,12 @@ class StateLayout:
                          self.depth_bias], np.int64)  # fmt: skip
 
     @property
+    def profile(self) -> slice:
+        """The current-profile layer states (empty without a profile)."""
+        start = max(self.current_profile, 0)
+        return slice(start, start + 2 * self.n_layers)
+
+    @property
     def has_current(self) -> bool:
         """The filter estimates the water current (at the vehicle, in layers, or both)."""
         return self.current != ABSENT or self.current_profile != ABSENT
@@ -141,13 +147,33 @@ class ProfileGrid:
     n_layers: int
 
     def weights(self, depth: np.ndarray):
-        """Lower layer j0, weights (w0 on j0, w1 on j0 + 1) and dw1/d(depth) per depth."""
-        s = (np.asarray(depth, dtype=float) - self.top) / self.thickness - 0.5
-        j0 = np.clip(np.floor(s), 0, self.n_layers - 2).astype(np.int64)
-        f = s - j0
-        inside = (f > 0.0) & (f < 1.0)
-        f = np.clip(f, 0.0, 1.0)
-        return j0, 1.0 - f, f, np.where(inside, 1.0 / self.thickness, 0.0)
+        """Lower layer j0, weights (w0 on j0, w1 on j0 + 1) and dw1/d(depth) per depth
+        (layer_weight at each)."""
+        depth = np.asarray(depth, dtype=float)
+        return _layer_weights(depth.ravel(), self.top, self.thickness, self.n_layers)
+
+
+@njit(cache=True)
+def layer_weight(depth: float, top: float, thickness: float, n_layers: int):
+    """(j0, f, dw): the lower of the two layers whose centres bracket ``depth``, the weight
+    f of the upper one (1 - f of the lower; held at 0 or 1 above the first centre and
+    below the last) and df/d(depth) (0 where f is held)."""
+    s = (depth - top) / thickness - 0.5
+    j0 = int(min(max(np.floor(s), 0.0), n_layers - 2.0))
+    f = s - j0
+    dw = 1.0 / thickness if 0.0 < f < 1.0 else 0.0
+    return j0, min(max(f, 0.0), 1.0), dw
+
+
+@njit(cache=True)
+def _layer_weights(depth: np.ndarray, top: float, thickness: float, n_layers: int):
+    m = depth.shape[0]
+    j0 = np.empty(m, np.int64)
+    w1 = np.empty(m)
+    dw = np.empty(m)
+    for k in range(m):
+        j0[k], w1[k], dw[k] = layer_weight(depth[k], top, thickness, n_layers)
+    return j0, 1.0 - w1, w1, dw
 
 
 def grid_args(grid: ProfileGrid | None) -> tuple[float, float]:
@@ -161,8 +187,8 @@ def current_at(nominal: np.ndarray, augmented: np.ndarray, top: float, thickness
     """Water current in NED at one depth from the estimated states, and its Jacobian.
 
     c(d) = c_vehicle + sum_j w_j(d) [L_j; 0]: the Gauss-Markov current (uniform, the part
-    that varies fast) plus the profile layers linearly interpolated as ProfileGrid.weights
-    (the part that varies with depth), each only when declared (``augmented`` is
+    that varies fast) plus the profile layers linearly interpolated (layer_weight; the part
+    that varies with depth), each only when declared (``augmented`` is
     StateLayout.augmented; ``top``, ``thickness`` the grid's). Writes dc/d(dx) into the
     current and layer columns of J (3, n), which the caller zeroes, and returns c (3,)
     and dc/d(depth) (3,).
@@ -175,11 +201,7 @@ def current_at(nominal: np.ndarray, augmented: np.ndarray, top: float, thickness
             c[a] = nominal[i_cur + a]
             J[a, i_cur + a] = 1.0
     if i_prof >= 0:
-        s = (depth - top) / thickness - 0.5
-        j0 = int(min(max(np.floor(s), 0.0), n_layers - 2.0))
-        f = s - j0
-        dw = 1.0 / thickness if 0.0 < f < 1.0 else 0.0
-        f = min(max(f, 0.0), 1.0)
+        j0, f, dw = layer_weight(depth, top, thickness, n_layers)
         k0 = i_prof + 2 * j0
         for a in range(2):
             lo, hi = nominal[k0 + a], nominal[k0 + 2 + a]
@@ -194,8 +216,9 @@ def vehicle_current(layout: StateLayout, grid: ProfileGrid | None, nominal: np.n
                     variances: np.ndarray, depth: np.ndarray):  # fmt: skip
     """Current in NED at the vehicle per epoch (E, 3) and its one-sigma (E, 3).
 
-    The estimate is ``current_at`` row by row; the sigma combines the variances of the
-    contributing states as if they were uncorrelated (only variances are kept per epoch).
+    The estimate is ``current_at``'s, with the layer weights of ProfileGrid.weights; the
+    sigma combines the variances of the contributing states as if they were uncorrelated
+    (only variances are kept per epoch).
     """
     E = len(depth)
     c = np.zeros((E, 3))
