@@ -44,6 +44,11 @@ def imu_arrays(mission: Mission):
     first valid sample), as the contract asks; runs longer than a few sample intervals are
     dropped instead, so that they become an IMU clock gap (navfusion.filter.health) and the
     mask is over the stream's rows, not the N returned.
+
+    gyro and accel are read-only column views of one (N, 6) Fortran-ordered block, which
+    is the stream's own memory when its table holds the columns as one float64 block (as
+    read from parquet or CSV): four hours of 200 Hz samples are 150 MB not copied. One
+    array type whatever the mission's origin keeps numba to one compiled specialization.
     """
     imu = mission.get("imu")
     where = mission.path or "mission"
@@ -66,7 +71,15 @@ def imu_arrays(mission: Mission):
     kept = ~long_missing_runs(missing, t)
     if not kept.all():
         t, values = t[kept], values[kept]
-    return t, np.ascontiguousarray(values[:, :3]), np.ascontiguousarray(values[:, 3:]), missing
+    t, values = _read_only(np.ascontiguousarray(t)), _read_only(np.asfortranarray(values))
+    return t, values[:, :3], values[:, 3:], missing
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A view of ``a`` that cannot be written (the mission's own table may lie beneath)."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
 
 
 def _account_unfused(accounts: dict, fused: set, imu_missing: np.ndarray, k0: int) -> None:

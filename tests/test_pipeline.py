@@ -218,6 +218,25 @@ def test_kept_transitions_give_the_smoother_it_would_rebuild(monkeypatch):
     pd.testing.assert_frame_equal(kept.sigmas, rebuilt.sigmas, check_exact=True)
 
 
+def test_imu_arrays_are_read_only_views_of_a_read_mission(tmp_path):
+    """A mission read from disk lends the filter its IMU columns: nothing copied, and the
+    filter cannot write into the user's table."""
+    from navfusion.pipeline import imu_arrays
+
+    save_mission(synthetic_mission(duration=20.0, streams=("depth",)), tmp_path / "m",
+                 format="parquet")  # fmt: skip
+    imu = load_mission(tmp_path / "m").get("imu")
+    mission = Mission(load_mission(tmp_path / "m").settings, {"imu": imu})
+    t, gyro, accel, missing = imu_arrays(mission)
+    assert np.shares_memory(gyro, imu["gyro_x"].to_numpy())
+    assert np.shares_memory(accel, imu["accel_z"].to_numpy())
+    np.testing.assert_array_equal(accel[:, 2], imu["accel_z"].to_numpy())
+    assert not missing.any()
+    for a in (t, gyro, accel):
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = 0.0
+
+
 def test_reacquisition_after_outliers_and_missing_imu_rows():
     mission = synthetic_mission(duration=80.0, rate=50.0, streams=("depth", "usbl"), seed=4)
     usbl = mission.get("usbl").copy()
