@@ -167,9 +167,10 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solut
     rows = schedule.epoch_index[out_epochs]
     if smooth:
         dxs, var_s = rts_segments(
-            schedule.restarts, fwd.X_e, fwd.means, t, schedule.epoch_index, fwd.kept,
-            fwd.P_store, fwd.corrections, model.q, model.augmented, model.tau, fwd.T_store,
+            schedule.restarts, fwd.X_e, fwd.means, t, schedule.epoch_index, fwd.store,
+            fwd.corrections, model.q, model.augmented, model.tau,
         )  # fmt: skip
+        fwd.store.release()
         monitor.check_variances(var_s, t[schedule.epoch_index[fwd.kept]], "smoother")
         x_out, nominal_out = apply_corrections(
             fwd.X_e, out_epochs, fwd.nominal_store, dxs, fwd.slot

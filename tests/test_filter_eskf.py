@@ -9,6 +9,7 @@ from navfusion.filter.eskf import (
     compress_measurement,
     discretize,
     discretize_blocks,
+    downdate_factor,
     inject,
     innovation_covariance,
     joseph_update,
@@ -60,6 +61,25 @@ def test_joseph_update_keeps_covariance_spd():
         assert np.array_equal(P, P.T)
         assert np.linalg.eigvalsh(P / np.outer(scales, scales)).min() > 0.0
         assert np.trace(P / np.outer(scales, scales)) <= before + 1e-9
+
+
+def test_downdate_factor_gives_the_joseph_posterior():
+    """P(+) = P(-) - U U^T with U from S and P H^T alone: the covariance log's record of
+    an update is the update."""
+    rng = np.random.default_rng(5)
+    n = 17
+    A = rng.normal(size=(n, n))
+    scales = np.logspace(-6, 1, n)
+    P = (A @ A.T + n * np.eye(n)) * np.outer(scales, scales)
+    H = rng.normal(size=(4, n)) / scales
+    R = np.diag(rng.uniform(1e-4, 1e-2, 4))
+    S, PHt = innovation_covariance(P, H, R)
+    U = downdate_factor(S, PHt)
+    joseph = P.copy()
+    joseph_update(joseph, H, R, np.zeros(4), S, PHt)
+    scale = np.outer(scales, scales)
+    np.testing.assert_allclose((P - U @ U.T) / scale, joseph / scale, atol=1e-12)
+    assert np.isnan(downdate_factor(-S, PHt)).all()  # not positive definite: no number
 
 
 def test_joseph_update_matches_textbook_kalman_update():

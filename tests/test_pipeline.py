@@ -212,7 +212,7 @@ def test_kept_transitions_give_the_smoother_it_would_rebuild(monkeypatch):
         duration=120.0, rate=50.0, dvl_gap=(30.0, 90.0), streams=("dvl", "depth"), seed=3
     )
     kept = process(mission, filter="ins-dvl", smooth=True)
-    monkeypatch.setattr(forward, "SMOOTHER_STORE_MB", 0.0)
+    monkeypatch.setattr(forward, "TRANSITION_STORE_MB", 0.0)
     rebuilt = process(mission, filter="ins-dvl", smooth=True)
     pd.testing.assert_frame_equal(kept.solution, rebuilt.solution, check_exact=True)
     pd.testing.assert_frame_equal(kept.sigmas, rebuilt.sigmas, check_exact=True)
@@ -235,6 +235,34 @@ def test_imu_arrays_are_read_only_views_of_a_read_mission(tmp_path):
     for a in (t, gyro, accel):
         with pytest.raises(ValueError, match="read-only"):
             a[0] = 0.0
+
+
+def test_covariance_log_replays_the_posteriors_it_replaces(monkeypatch):
+    """Downdates logged between checkpoints give the smoother the posterior covariances a
+    checkpoint at every epoch stores: the same track and sigmas to rounding, in a
+    fraction of the memory."""
+    from navfusion.filter import forward
+
+    mission = synthetic_mission(
+        duration=120.0, rate=50.0, dvl_gap=(30.0, 90.0), streams=("dvl", "depth", "usbl"),
+        seed=3,
+    )  # fmt: skip
+    stores = []
+    keep = forward.SmootherStore.release
+    monkeypatch.setattr(forward.SmootherStore, "release", lambda self: stores.append(
+        (self.cursor.copy(), len(self.kept), self.P_store.shape[1])) or keep(self))  # fmt: skip
+    logged = process(mission, filter="ins-dvl", smooth=True)
+    every = forward.CHECKPOINT_EVERY
+    monkeypatch.setattr(forward, "CHECKPOINT_EVERY", 1)
+    stored = process(mission, filter="ins-dvl", smooth=True)
+    cols = ["north", "east", "down", "vn", "ve", "vd", "roll", "pitch", "yaw"]
+    np.testing.assert_allclose(logged.solution[cols], stored.solution[cols], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(logged.sigmas.to_numpy(), stored.sigmas.to_numpy(), rtol=1e-9)
+    (u_rows, p_rows), K, width = stores[0]
+    n = int(np.sqrt(2 * width))  # width = n (n + 1) / 2
+    assert p_rows == -(-K // every)  # the pinned ones only
+    assert 0 < u_rows * n + p_rows * width < K * width / 3
+    assert stores[1][0][1] == K  # every epoch a checkpoint
 
 
 def test_reacquisition_after_outliers_and_missing_imu_rows():

@@ -200,12 +200,9 @@ def _live_columns(H: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _cholesky_solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """S^-1 B for the small symmetric positive-definite S (m, m) and B (m, k), by Cholesky.
-
-    A non-positive-definite S gives NaN, which the gate refuses (NaN is not <= its
-    threshold) and the covariance check stops on: never a silent number.
-    """
+def _cholesky(S: np.ndarray) -> np.ndarray:
+    """The lower-triangular L with L L^T = S for a small symmetric S (m, m); NaN where S
+    is not positive definite (the square root of a negative pivot)."""
     m = S.shape[0]
     L = np.zeros((m, m))
     for i in range(m):
@@ -214,6 +211,18 @@ def _cholesky_solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
             for k in range(j):
                 acc -= L[i, k] * L[j, k]
             L[i, j] = np.sqrt(acc) if i == j else acc / L[j, j]
+    return L
+
+
+@njit(cache=True)
+def _cholesky_solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """S^-1 B for the small symmetric positive-definite S (m, m) and B (m, k), by Cholesky.
+
+    A non-positive-definite S gives NaN, which the gate refuses (NaN is not <= its
+    threshold) and the covariance check stops on: never a silent number.
+    """
+    m = S.shape[0]
+    L = _cholesky(S)
     X = B.copy()
     k_cols = X.shape[1]
     for i in range(m):  # L Y = B
@@ -329,6 +338,27 @@ def joseph_update(
         for a in range(m):
             dx[i] += K[i, a] * nu[a]
     return dx
+
+
+@njit(cache=True)
+def downdate_factor(S: np.ndarray, PHt: np.ndarray) -> np.ndarray:
+    """U (n, m) = P H^T L^-T for S = L L^T: the covariance an update removes is U U^T.
+
+    P(+) = P(-) - P H^T S^-1 H P (Groves section 3.2.2, Kalman filter step 7, which the
+    Joseph form equals for the optimal gain) = P(-) - U U^T: m columns of n numbers
+    give P(+) from P(-), where P(+) itself takes n (n + 1) / 2 (the smoother's
+    covariance log, store_epoch).
+    """
+    n, m = PHt.shape
+    L = _cholesky(S)
+    U = np.empty((n, m))
+    for i in range(n):  # U L^T = P H^T, row by row: forward substitution
+        for a in range(m):
+            acc = PHt[i, a]
+            for b in range(a):
+                acc -= L[a, b] * U[i, b]
+            U[i, a] = acc / L[a, a]
+    return U
 
 
 @njit(cache=True)
@@ -456,9 +486,10 @@ def read_transition(row, n: int):
 
 
 @njit(cache=True)
-def keep_transition(e, Phi_c, Qd_c, d, qd, slot, next_slot, T_store) -> None:
+def keep_transition(e, Phi_c, Qd_c, d, qd, store) -> None:
     """Compose epoch e's step into the transition of the next smoother epoch (next_slot[e]),
     starting afresh after a smoother epoch; nothing without a store (T_store has no rows)."""
+    slot, next_slot, T_store = store[0], store[1], store[2]
     if T_store.shape[0] == 0:
         return
     row = T_store[next_slot[e]]
@@ -470,17 +501,59 @@ def keep_transition(e, Phi_c, Qd_c, d, qd, slot, next_slot, T_store) -> None:
 
 
 @njit(cache=True)
+def log_downdate(e: int, S: np.ndarray, PHt: np.ndarray, store) -> None:
+    """Append the update's downdate factor (downdate_factor) to the covariance log of
+    smoother epoch e, one row per column; pin the epoch as a checkpoint instead when the
+    log is full. Nothing without a log (U_store has no rows)."""
+    slot, U_store, cursor, checkpoint_at = store[0], store[5], store[8], store[7]
+    if U_store.shape[0] == 0:
+        return
+    U = downdate_factor(S, PHt)
+    m = U.shape[1]
+    if cursor[0] + m > U_store.shape[0]:
+        checkpoint_at[slot[e]] = True
+        return
+    for a in range(m):
+        U_store[cursor[0] + a] = U[:, a]
+    cursor[0] += m
+
+
+@njit(cache=True)
+def pin_checkpoint(e: int, store) -> None:
+    """Make smoother epoch e a checkpoint of the covariance log (store_epoch)."""
+    slot, checkpoint_at = store[0], store[7]
+    if slot[e] >= 0:
+        checkpoint_at[slot[e]] = True
+
+
+@njit(cache=True)
 def store_epoch(e: int, P: np.ndarray, nominal: np.ndarray, variances: np.ndarray,
-                nominal_store: np.ndarray, P_store: np.ndarray,
-                slot: np.ndarray) -> None:  # fmt: skip
-    """Keep diag(P), the nominal augmented states and, at a smoother epoch (slot[e] >= 0),
-    P at epoch e."""
+                nominal_store: np.ndarray, store) -> None:  # fmt: skip
+    """Keep diag(P), the nominal augmented states and, at a smoother epoch, what gives P.
+
+    ``store`` is the smoother's covariance log (navfusion.filter.forward.SmootherStore):
+    at a checkpoint (pinned, or where its downdates would take more room than P) P itself,
+    packed (pack_upper) into the next row of P_store; elsewhere the rows of U_store since
+    the previous smoother epoch, from which P(+) = P(-) - sum u u^T follows P(-)
+    (downdate_factor). Called again for the same epoch after its updates, it overwrites.
+    """
     n = P.shape[0]
     for i in range(n):
         variances[e, i] = P[i, i]
         nominal_store[e, i] = nominal[i]
-    if slot[e] >= 0:
-        pack_upper(P, P_store[slot[e]])
+    slot, P_store, p_row, u_end, checkpoint_at, cursor = (store[0], store[3], store[4],
+                                                         store[6], store[7], store[8])  # fmt: skip
+    j = slot[e]
+    if j < 0:
+        return
+    first = u_end[j - 1] if j > 0 else 0
+    if checkpoint_at[j] or 2 * (cursor[0] - first) >= n + 1:
+        if p_row[j] < 0:
+            p_row[j] = cursor[1]
+            cursor[1] += 1
+        pack_upper(P, P_store[p_row[j]])
+        cursor[0] = first  # the checkpoint replaces the epoch's downdates
+    u_end[j] = cursor[0]
 
 
 @njit(cache=True)
@@ -501,10 +574,7 @@ def advance(
     tau: np.ndarray,
     variances: np.ndarray,
     nominal_store: np.ndarray,
-    P_store: np.ndarray,
-    slot: np.ndarray,
-    next_slot: np.ndarray,
-    T_store: np.ndarray,
+    store,
 ) -> None:
     """Forward time update from epoch e0 to epoch e1 (no measurements in between).
 
@@ -513,8 +583,9 @@ def advance(
     rates, exact blockwise discretization and P propagation (discretize_blocks,
     propagate_blocks). Keeps per epoch the nominal state X_e, the interval means
     (omega_ib_b, f_ib_b) the smoother rebuilds F from, the corrected gyro sample at the
-    epoch (omega_e, for lever arms), store_epoch's diag(P), nominal states and P, and,
-    when T_store has rows, the transitions between smoother epochs (keep_transition).
+    epoch (omega_e, for lever arms), store_epoch's diag(P), nominal states and
+    covariance log, and, when T_store has rows, the transitions between smoother epochs
+    (keep_transition).
     """
     n = P.shape[0]
     F = np.zeros((n, n))
@@ -531,6 +602,6 @@ def advance(
         omega_e[e] = omega
         Phi_c, Qd_c, d, qd = discretize_blocks(F, q, dt)
         propagate_blocks(P, Phi_c, Qd_c, d, qd)
-        keep_transition(e, Phi_c, Qd_c, d, qd, slot, next_slot, T_store)
+        keep_transition(e, Phi_c, Qd_c, d, qd, store)
         decay_nominal(nominal, dt, tau, d)
-        store_epoch(e, P, nominal, variances, nominal_store, P_store, slot)
+        store_epoch(e, P, nominal, variances, nominal_store, store)

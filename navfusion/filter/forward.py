@@ -38,10 +38,13 @@ CHUNK_GROUPS = 5000  # groups per compiled call: the progress bar moves between 
 
 
 # The smoother rebuilds each transition (Phi, Qd) between its epochs unless the forward
-# pass kept it; it keeps them when its covariance and transition stores together fit in
-# this many MB (an hour of `full` needs 160 MB; four hours would need 640 MB, so a long
-# mission rebuilds them instead and needs no more memory than before)
-SMOOTHER_STORE_MB = 512.0
+# pass kept it; it keeps them when they fit in this many MB (2.8 kB per smoother epoch
+# with 32 states: an hour of `full` needs 68 MB, four hours 270 MB, which a long mission
+# saves by rebuilding them, 10 us per smoother epoch)
+TRANSITION_STORE_MB = 128.0
+# Smoother epochs between the covariance log's checkpoints: the RTS pass replays the
+# posterior covariances between two of them into a buffer of this many n x n matrices
+CHECKPOINT_EVERY = 64
 TICK_TOLERANCE = 1e-6  # s: t[k0] + j * interval computed in floating point misses rows by ulps
 
 
@@ -145,18 +148,69 @@ class Schedule:
         return self.epoch[starts].astype(np.int64), starts, ends
 
 
+class SmootherStore:
+    """What the RTS pass keeps of the forward covariances, at the smoother epochs ``kept``.
+
+    The covariance log: the posterior P at checkpoints (P_store, packed upper triangles,
+    row p_row[j] for smoother epoch j, -1 elsewhere) and, at the other smoother epochs,
+    the downdate factors of their updates (U_store rows u_end[j - 1]:u_end[j], one per
+    measurement dimension: eskf.downdate_factor), from which the smoother replays
+    P(+) = P(-) - sum u u^T after propagating the previous epoch's P(+). A DVL update
+    logs 3 rows of n numbers where P takes n (n + 1) / 2. Checkpoints are pinned
+    (checkpoint_at) at the first epoch, every CHECKPOINT_EVERY epochs, after each IMU-gap
+    restart and after a re-acquisition inflation; an epoch whose downdates would take
+    more room than P becomes one too (eskf.store_epoch). Both stores are allocated at
+    their largest size and filled from the front, so only the rows written take memory.
+    Within TRANSITION_STORE_MB, T_store (K, eskf.transition_width) holds the transition
+    from each smoother epoch's predecessor (eskf.keep_transition).
+    """
+
+    def __init__(self, kept: np.ndarray, n_epochs: int, n: int, restart_epochs: np.ndarray):
+        K = len(kept)
+        self.kept = kept
+        self.slot = np.full(n_epochs, -1, np.int64)
+        self.slot[kept] = np.arange(K)
+        # next_slot[e]: the row of the first smoother epoch at or after e
+        self.next_slot = np.minimum(np.searchsorted(kept, np.arange(n_epochs)),
+                                    max(K - 1, 0)).astype(np.int64)  # fmt: skip
+        width = transition_width(n)
+        fits = width * K * 8 <= TRANSITION_STORE_MB * 2**20
+        self.T_store = np.empty((K if fits else 0, width))
+        self.P_store = np.empty((K, n * (n + 1) // 2))
+        self.p_row = np.full(K, -1, np.int64)
+        self.U_store = np.empty((0, n))
+        self.u_end = np.zeros(K, np.int64)
+        self.checkpoint_at = np.zeros(K, bool)
+        self.checkpoint_at[::CHECKPOINT_EVERY] = True
+        if K:
+            self.checkpoint_at[self.slot[restart_epochs]] = True
+        self.cursor = np.zeros(2, np.int64)  # next free rows of U_store and P_store
+
+    def size_log(self, rows: int) -> None:
+        """Room for ``rows`` downdate rows (an update of m dimensions logs m rows)."""
+        if len(self.kept):
+            self.U_store = np.empty((rows, self.U_store.shape[1]))
+
+    def arrays(self) -> tuple:
+        """The tuple the compiled code reads (eskf.store_epoch names its members)."""
+        return (self.slot, self.next_slot, self.T_store, self.P_store, self.p_row,
+                self.U_store, self.u_end, self.checkpoint_at, self.cursor)  # fmt: skip
+
+    def release(self) -> None:
+        """Free the log once the smoother has read it."""
+        self.P_store = self.U_store = self.T_store = None
+
+
 class ForwardPass:
     """Closed-loop ESKF over the IMU record; keeps what outputs and the smoother need.
 
     After ``run``, per epoch: X_e (E, 10) nominal navigation states (corrected),
     means (E, 6) the interval-mean bias-corrected gyro and accelerometer rates of the
     interval ending there, omega_e (E, 3) the corrected gyro sample, variances (E, n),
-    nominal_store (E, n), corrections (E, n) fed back; when smoothing, P_store
-    (K, n (n + 1) / 2) the posterior covariances at the K smoother epochs ``kept``
-    (Schedule.smoother_epochs; upper triangles, eskf.pack_upper), ``slot`` mapping an
-    epoch to its row, and, within SMOOTHER_STORE_MB, T_store (K, eskf.transition_width)
-    the transition from each smoother epoch's predecessor (eskf.keep_transition), which
-    the smoother would otherwise rebuild. Nothing is kept per IMU sample.
+    nominal_store (E, n), corrections (E, n) fed back; when smoothing, ``store``
+    (SmootherStore) the covariance log at the K smoother epochs ``kept``
+    (Schedule.smoother_epochs), ``slot`` mapping an epoch to its row, and the
+    transitions the smoother would otherwise rebuild. Nothing is kept per IMU sample.
     ``monitor`` checks P after every propagation span and update (navfusion.filter.health:
     NaN always; symmetry and definiteness, after every epoch, in debug mode);
     ``restart(k, x_held, gap_s, P_held) -> (x_nav, sigma)`` gives the state to restart
@@ -184,22 +238,15 @@ class ForwardPass:
         self.nominal_store = np.empty((E, n))
         # the smoother's covariances, only at its epochs: slot[e] is epoch e's row or -1
         self.kept = schedule.smoother_epochs() if store_covariance else np.empty(0, np.int64)
-        self.slot = np.full(E, -1, np.int64)
-        self.slot[self.kept] = np.arange(len(self.kept))
-        self.P_store = np.empty((len(self.kept), n * (n + 1) // 2))
-        # next_slot[e]: the row of the first smoother epoch at or after e
-        self.next_slot = np.minimum(np.searchsorted(self.kept, np.arange(E)),
-                                    max(len(self.kept) - 1, 0)).astype(np.int64)  # fmt: skip
-        width = transition_width(n)
-        fits = (self.P_store.shape[1] + width) * len(self.kept) * 8 <= SMOOTHER_STORE_MB * 2**20
-        self.T_store = np.empty((len(self.kept) if fits else 0, width))
+        self.store = SmootherStore(self.kept, E, n, schedule.restarts)
+        self.slot = self.store.slot
         self.corrections = np.zeros((E, n))
         self.updated = np.zeros(E, bool)
         self._store(0)
 
     def _store(self, e: int) -> None:
-        store_epoch(e, self.P, self.nominal, self.variances, self.nominal_store, self.P_store,
-                    self.slot)  # fmt: skip
+        store_epoch(e, self.P, self.nominal, self.variances, self.nominal_store,
+                    self.store.arrays())  # fmt: skip
 
     def _advance(self, e0: int, e1: int) -> None:
         """Time update e0 -> e1, restarting after any IMU gap instead of integrating it."""
@@ -217,8 +264,7 @@ class ForwardPass:
             end = e + 1 if self.monitor.debug else e1
             advance(self.X_e, self.means, self.omega_e, self.t, self.gyro, self.accel,
                     self.schedule.epoch_index, e, end, self.P, self.nominal, m.q, m.augmented,
-                    m.tau, self.variances, self.nominal_store, self.P_store,
-                    self.slot, self.next_slot, self.T_store)  # fmt: skip
+                    m.tau, self.variances, self.nominal_store, self.store.arrays())  # fmt: skip
             self.monitor.check(self.P, self.t[self.schedule.epoch_index[end]], "propagation")
 
     def _restart(self, g: int) -> None:
@@ -251,6 +297,8 @@ class ForwardPass:
             rows = s.aid == a
             dof[rows] = aid.row_dof(s.row[rows])
             threshold[rows] = chi2.ppf(gate.probability, dof[rows])
+        # an update logs at most as many rows as it has dimensions or states
+        self.store.size_log(int(np.minimum(dof, self.P.shape[0]).sum()))
         self.code = np.full(M, NOT_RUN, np.int64)
         self.nis = np.full(M, np.nan)
         reacquired = np.zeros(M, bool)
@@ -270,8 +318,8 @@ class ForwardPass:
                 g0, g1, g_epoch[g0], g_epoch, g_first, g_end,
                 self.X_e, self.means, self.omega_e, self.t, self.gyro, self.accel,
                 s.epoch_index, self.P, self.nominal, self.model.q, self.model.augmented,
-                self.model.tau, self.variances, self.nominal_store, self.P_store, self.slot,
-                self.next_slot, self.T_store, self.corrections, self.updated, s.aid, s.row,
+                self.model.tau, self.variances, self.nominal_store, self.store.arrays(),
+                self.corrections, self.updated, s.aid, s.row,
                 s.t, threshold, *pack, reacquire_after, outage, gate_state, indices,
                 *grid_args, self.monitor.debug, self.code, self.nis, reacquired,
             )  # fmt: skip

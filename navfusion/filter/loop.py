@@ -21,6 +21,8 @@ from navfusion.filter.eskf import (
     apply_update,
     gate_statistics,
     innovation_covariance,
+    log_downdate,
+    pin_checkpoint,
     store_epoch,
 )
 from navfusion.filter.gating import LAST_REFUSED, gate_verdict, inflate_variances
@@ -33,7 +35,7 @@ PROPAGATION = -2  # fail_j of a failure in a time update
 @njit(cache=True)
 def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
          X_e, means, omega_e, t, gyro, accel, epoch_index, P, nominal, q, augmented, tau,
-         variances, nominal_store, P_store, slot, next_slot, T_store, corrections, updated,
+         variances, nominal_store, store, corrections, updated,
          q_aid, q_row, q_t, threshold, kinds, items, item_start, spans, span_start, params,
          reacq, reacquire_after, outage, gate_state, layout_idx, top, thickness, debug,
          code, nis_out, reacquired):  # fmt: skip
@@ -46,8 +48,7 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
         for e_step in range(e_prev, e):
             last = e if not debug else e_step + 1
             advance(X_e, means, omega_e, t, gyro, accel, epoch_index, e_step, last, P, nominal,
-                    q, augmented, tau, variances, nominal_store, P_store, slot, next_slot,
-                    T_store)  # fmt: skip
+                    q, augmented, tau, variances, nominal_store, store)  # fmt: skip
             problem, state = covariance_problem(P, debug)
             if problem:
                 return g, e_prev, PROPAGATION, problem, state, last
@@ -80,17 +81,19 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
             if verdict == 2:
                 # the filter, not the sensor, is likely wrong: inflate and use it
                 inflate_variances(P, reacq[a, 0], reacq[a, 1], nu_sq)
+                pin_checkpoint(e, store)  # no downdate gives the inflated P
                 problem, state = covariance_problem(P, debug)  # an absurd reading inflates to inf
                 if problem:
                     return g, e_prev, j, problem, state, e
                 S, PHt = innovation_covariance(P, H_c, R_c)
                 reacquired[j] = True
+            log_downdate(e, S, PHt, store)
             apply_update(P, H_c, R_c, nu_c, S, PHt, X_e[e], nominal, corrections[e])
             problem, state = covariance_problem(P, debug)
             if problem:
                 return g, e_prev, j, problem, state, e
             updated[e] = True
             code[j] = USED
-        store_epoch(e, P, nominal, variances, nominal_store, P_store, slot)
+        store_epoch(e, P, nominal, variances, nominal_store, store)
         e_prev = e
     return g1, e_prev, -1, 0, -1, e_prev

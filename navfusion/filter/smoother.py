@@ -1,14 +1,16 @@
 """Rauch-Tung-Striebel backward pass in error-state form (Rauch, Tung, Striebel 1965).
 
-The forward pass stores, at every covariance epoch, the posterior P, the nominal
-augmented states and the summed closed-loop correction applied there; the nominal
-navigation state at each epoch and the interval-mean bias-corrected IMU rates are kept
-per epoch too (X_e, means). The backward pass rebuilds Phi and Qd from those exactly as
-the forward pass did (so P(-) need not be stored), and stands only on the epochs where
-something was fused or is output (Schedule.smoother_epochs), composing the transitions
-between them: the memory is one packed upper triangle of P per such epoch. Where the
-forward pass kept those composed transitions (navfusion.filter.forward.SMOOTHER_STORE_MB)
-the smoother reads them instead of rebuilding them: the same numbers, a third less time.
+The forward pass keeps, at every covariance epoch, the nominal augmented states and the
+summed closed-loop correction applied there, the nominal navigation state and the
+interval-mean bias-corrected IMU rates (X_e, means). The backward pass stands only on the
+epochs where something was fused or is output (Schedule.smoother_epochs), composing the
+transitions between them, rebuilt from those records exactly as the forward pass ran
+them, or read where the forward pass kept them (navfusion.filter.forward.
+TRANSITION_STORE_MB): the same numbers, a third less time. The posterior covariances come
+from the forward pass's covariance log (navfusion.filter.forward.SmootherStore): P at a
+checkpoint every CHECKPOINT_EVERY epochs, and the updates' downdate factors in between,
+from which each block's P(-) and P(+) are replayed (a DVL epoch logs 3 rows of n numbers
+where P takes n (n + 1) / 2).
 
 With closed-loop feedback the forward error estimates are zero after every reset, so
 the RTS fixed-interval recursion
@@ -97,63 +99,92 @@ def _transition(X_e, means, t, epoch_index, a, b, q, augmented, tau, F):
 
 
 @njit(cache=True)
-def rts_backward(
-    X_e: np.ndarray,
-    means: np.ndarray,
-    t: np.ndarray,
-    epoch_index: np.ndarray,
-    kept: np.ndarray,
-    P_store: np.ndarray,
-    corrections: np.ndarray,
-    q: np.ndarray,
-    augmented: np.ndarray,
-    tau: np.ndarray,
-    T_store: np.ndarray,
-):
-    """Smoothed error estimates dx^s (K, n) and variances diag(P^s) (K, n) at the K
-    smoother epochs ``kept`` (whose posterior covariances P_store holds, in order);
-    T_store holds the transitions into them, or has no rows (rebuilt by _transition)."""
-    K = kept.shape[0]
-    n = corrections.shape[1]
-    dxs = np.zeros((K, n))
-    var = np.zeros((K, n))
-    Ps = unpack_upper(P_store[K - 1], n)
-    for i in range(n):
-        var[K - 1, i] = Ps[i, i]
-    F = np.zeros((n, n))
-    for j in range(K - 2, -1, -1):
-        if T_store.shape[0]:
-            Phi_c, Qd_c, d, qd = read_transition(T_store[j + 1], n)
-        else:
-            Phi_c, Qd_c, d, qd = _transition(X_e, means, t, epoch_index, kept[j], kept[j + 1],
-                                             q, augmented, tau, F)  # fmt: skip
-        P_post = unpack_upper(P_store[j], n)
-        P_prior = P_post.copy()
-        propagate_blocks(P_prior, Phi_c, Qd_c, d, qd)
-        A = _gain(transition_product(Phi_c, d, P_post), P_prior)
-        dxs[j] = A @ (dxs[j + 1] + corrections[kept[j + 1]])
-        Ps = P_post + A @ (Ps - P_prior) @ A.T
-        Ps = 0.5 * (Ps + Ps.T)
+def _downdate(P: np.ndarray, U_store: np.ndarray, first: int, end: int) -> None:
+    """P(+) = P(-) - sum u u^T over the logged rows first:end (eskf.downdate_factor), in
+    place on the upper triangle, mirrored."""
+    n = P.shape[0]
+    for r in range(first, end):
+        u = U_store[r]
         for i in range(n):
-            var[j, i] = Ps[i, i]
-    return dxs, var
+            ui = u[i]
+            for j in range(i, n):
+                P[i, j] -= ui * u[j]
+    for i in range(n):
+        for j in range(i):
+            P[i, j] = P[j, i]
 
 
-def rts_segments(restarts, X_e, means, t, epoch_index, kept, P_store, corrections, q,
-                 augmented, tau, T_store):  # fmt: skip
+@njit(cache=True)
+def rts_backward(X_e, means, t, epoch_index, kept, a, b, P_store, p_row, U_store, u_end,
+                 T_store, corrections, q, augmented, tau, dxs, var):  # fmt: skip
+    """Smoothed error estimates dxs[a:b] and variances var[a:b] = diag(P^s) at the smoother
+    epochs kept[a:b], one segment, whose first epoch is a checkpoint.
+
+    Block by block from the last checkpoint back, the posterior covariances between two
+    checkpoints are replayed from the first (navfusion.filter.forward.SmootherStore):
+    P(-) by the transition (T_store's, or rebuilt by _transition), P(+) by the logged
+    downdates; then the recursion runs back over the block.
+    """
+    n = corrections.shape[1]
+    if p_row[a] < 0:
+        raise ValueError("rts_backward: a segment starts at an epoch without a checkpoint")
+    starts = np.flatnonzero(p_row[a:b] >= 0) + a
+    ends = np.append(starts[1:], b)
+    longest = np.max(ends - starts)
+    post = np.empty((longest + 1, n, n))  # P(+) at block epoch i
+    prior = np.empty((longest + 1, n, n))  # P(-) at block epoch i
+    phi_post = np.empty((longest + 1, n, n))  # Phi into block epoch i times P(+) before it
+    F = np.zeros((n, n))
+    Ps = np.empty((n, n))
+    for blk in range(starts.shape[0] - 1, -1, -1):
+        s0, s1 = starts[blk], ends[blk]
+        post[0] = unpack_upper(P_store[p_row[s0]], n)
+        for j in range(s0 + 1, min(s1, b - 1) + 1):  # up to the next checkpoint's P(-)
+            i = j - s0
+            if T_store.shape[0]:
+                Phi_c, Qd_c, d, qd = read_transition(T_store[j], n)
+            else:
+                Phi_c, Qd_c, d, qd = _transition(X_e, means, t, epoch_index, kept[j - 1],
+                                                 kept[j], q, augmented, tau, F)  # fmt: skip
+            prior[i] = post[i - 1]
+            propagate_blocks(prior[i], Phi_c, Qd_c, d, qd)
+            phi_post[i] = transition_product(Phi_c, d, post[i - 1])
+            if j < s1:
+                post[i] = prior[i]
+                _downdate(post[i], U_store, u_end[j - 1], u_end[j])
+        last = s1 - 1
+        if s1 == b:  # the segment's last epoch: smoothed is filtered
+            Ps[:] = post[last - s0]
+            for r in range(n):
+                var[last, r] = Ps[r, r]
+            dxs[last] = 0.0
+            last -= 1
+        for j in range(last, s0 - 1, -1):
+            i = j - s0
+            A = _gain(phi_post[i + 1], prior[i + 1])
+            dxs[j] = A @ (dxs[j + 1] + corrections[kept[j + 1]])
+            Ps = post[i] + A @ (Ps - prior[i + 1]) @ A.T
+            Ps = 0.5 * (Ps + Ps.T)
+            for r in range(n):
+                var[j, r] = Ps[r, r]
+
+
+def rts_segments(restarts, X_e, means, t, epoch_index, store, corrections, q, augmented, tau):
     """rts_backward over each run of smoother epochs between IMU-gap restarts.
 
     A restart re-initialises the covariance (navfusion.filter.health), so no transition
     links the epochs either side of it: each segment is smoothed on its own.
+    ``store`` is the forward pass's navfusion.filter.forward.SmootherStore.
     """
+    kept = store.kept
     K, n = len(kept), corrections.shape[1]
-    dxs = np.zeros((K, n))
-    var = np.zeros((K, n))
+    dxs = np.empty((K, n))
+    var = np.empty((K, n))
     bounds = np.r_[0, np.searchsorted(kept, restarts), K].astype(np.int64)
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        dxs[a:b], var[a:b] = rts_backward(
-            X_e, means, t, epoch_index, kept[a:b], P_store[a:b], corrections, q, augmented, tau,
-            T_store[a:b],  # no rows stay no rows
+        rts_backward(
+            X_e, means, t, epoch_index, kept, a, b, store.P_store, store.p_row, store.U_store,
+            store.u_end, store.T_store, corrections, q, augmented, tau, dxs, var,
         )  # fmt: skip
     return dxs, var
 
