@@ -408,10 +408,10 @@ def test_usbl_survey_gate_refuses_outliers_and_keeps_good_fixes():
     assert outliers <= refused <= outliers + 0.01 * (len(usbl) - outliers) + 1
 
 
-def test_overconfident_filter_reacquires_usbl_after_a_gap():
-    # a 1 deg/h gyro bias the filter believes to be 0.00005 deg/h, and a gap of both DVL
-    # and USBL: the tilt drift moves the position by tens of metres while its sigma stays
-    # at a few metres, so the first fixes after the gap look like outliers
+def _overconfident_case():
+    """A 1 deg/h gyro bias the filter believes to be 0.00005 deg/h, and a gap of both DVL
+    and USBL: the tilt drift moves the position by tens of metres while its sigma stays
+    at a few metres, so the first fixes after the gap look like outliers."""
     mission = synthetic_mission(duration=320.0, rate=50.0, dvl_gap=(60.0, 200.0), seed=8,
                                 gyro_bias_deg_h=1.0)  # fmt: skip
     usbl = mission.get("usbl").copy()
@@ -419,7 +419,28 @@ def test_overconfident_filter_reacquires_usbl_after_a_gap():
     mission.streams["usbl"] = usbl
     base = load_filter("ins-dvl-usbl").model_dump(exclude={"name"})
     base["imu"] = {"noise_scale": 0.1, "bias_scale": 0.01}
-    config = parse_filter(base, "overconfident.toml", name="overconfident")
+    return mission, parse_filter(base, "overconfident.toml", name="overconfident")
+
+
+def test_covariance_log_checkpoints_a_reacquisition(monkeypatch):
+    """The covariance inflation of a re-acquisition is no downdate: the log keeps that
+    epoch's P, and the smoothed track across it is the one every-epoch P gives (to
+    rounding, which this overconfident filter's near-singular P amplifies to 1e-9 m;
+    without the checkpoint its replayed P(-) is not positive definite)."""
+    from navfusion.filter import forward
+
+    mission, config = _overconfident_case()
+    logged = process(mission, filter=config, smooth=True)
+    assert logged.metrics["events"]["reacquisitions"]["usbl"] >= 1
+    monkeypatch.setattr(forward, "CHECKPOINT_EVERY", 1)
+    stored = process(mission, filter=config, smooth=True)
+    cols = ["north", "east", "down", "vn", "ve", "vd", "roll", "pitch", "yaw"]
+    np.testing.assert_allclose(logged.solution[cols], stored.solution[cols], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(logged.sigmas.to_numpy(), stored.sigmas.to_numpy(), rtol=1e-6)
+
+
+def test_overconfident_filter_reacquires_usbl_after_a_gap():
+    mission, config = _overconfident_case()
     sol = process(mission, filter=config)
     m = sol.metrics
     assert m["events"]["reacquisitions"]["usbl"] >= 1

@@ -39,8 +39,9 @@ CHUNK_GROUPS = 5000  # groups per compiled call: the progress bar moves between 
 
 # The smoother rebuilds each transition (Phi, Qd) between its epochs unless the forward
 # pass kept it; it keeps them when they fit in this many MB (2.8 kB per smoother epoch
-# with 32 states: an hour of `full` needs 68 MB, four hours 270 MB, which a long mission
-# saves by rebuilding them, 10 us per smoother epoch)
+# with 32 states: an hour of `full` needs 63 MB, four hours 243 MB, which a long mission
+# saves by rebuilding them, about 15 us per smoother epoch; 0 keeps none, and the cost
+# per hour is then the same at every length)
 TRANSITION_STORE_MB = 128.0
 # Smoother epochs between the covariance log's checkpoints: the RTS pass replays the
 # posterior covariances between two of them into a buffer of this many n x n matrices
@@ -160,7 +161,8 @@ class SmootherStore:
     (checkpoint_at) at the first epoch, every CHECKPOINT_EVERY epochs, after each IMU-gap
     restart and after a re-acquisition inflation; an epoch whose downdates would take
     more room than P becomes one too (eskf.store_epoch). Both stores are allocated at
-    their largest size and filled from the front, so only the rows written take memory.
+    their largest size and filled from the front; the operating system commits memory
+    on first write, so only the rows written take memory.
     Within TRANSITION_STORE_MB, T_store (K, eskf.transition_width) holds the transition
     from each smoother epoch's predecessor (eskf.keep_transition).
     """
