@@ -529,7 +529,8 @@ def pin_checkpoint(e: int, store) -> None:
 @njit(cache=True)
 def store_epoch(e: int, P: np.ndarray, nominal: np.ndarray, variances: np.ndarray,
                 nominal_store: np.ndarray, store) -> None:  # fmt: skip
-    """Keep diag(P), the nominal augmented states and, at a smoother epoch, what gives P.
+    """Keep diag(P) (unless ``variances`` has no rows: the smoother gives the variances),
+    the nominal augmented states and, at a smoother epoch, what gives P.
 
     ``store`` is the smoother's covariance log (navfusion.filter.forward.SmootherStore):
     at a checkpoint (pinned, or where its downdates would take more room than P) P itself,
@@ -539,8 +540,10 @@ def store_epoch(e: int, P: np.ndarray, nominal: np.ndarray, variances: np.ndarra
     """
     n = P.shape[0]
     for i in range(n):
-        variances[e, i] = P[i, i]
         nominal_store[e, i] = nominal[i]
+    if variances.shape[0]:
+        for i in range(n):
+            variances[e, i] = P[i, i]
     slot, P_store, p_row, u_end, checkpoint_at, cursor = (store[0], store[3], store[4],
                                                          store[6], store[7], store[8])  # fmt: skip
     j = slot[e]

@@ -208,7 +208,8 @@ class ForwardPass:
 
     After ``run``, per epoch: X_e (E, 10) nominal navigation states (corrected),
     means (E, 6) the interval-mean bias-corrected gyro and accelerometer rates of the
-    interval ending there, omega_e (E, 3) the corrected gyro sample, variances (E, n),
+    interval ending there, omega_e (E, 3) the corrected gyro sample, variances (E, n)
+    (none when smoothing),
     nominal_store (E, n), corrections (E, n) fed back; when smoothing, ``store``
     (SmootherStore) the covariance log at the K smoother epochs ``kept``
     (Schedule.smoother_epochs), ``slot`` mapping an epoch to its row, and the
@@ -236,7 +237,7 @@ class ForwardPass:
         self.nominal = np.zeros(n)
         self.P = np.diag(np.r_[init.sigma, model.sigma0[9:]] ** 2)
         self.omega_e[0] = gyro[init.k0]  # the biases start at zero
-        self.variances = np.empty((E, n))
+        self.variances = np.empty((0 if store_covariance else E, n))  # smoothed ones replace them
         self.nominal_store = np.empty((E, n))
         # the smoother's covariances, only at its epochs: slot[e] is epoch e's row or -1
         self.kept = schedule.smoother_epochs() if store_covariance else np.empty(0, np.int64)
