@@ -294,6 +294,9 @@ def load_mission(path: str | Path) -> Mission:
         raise MissionError(settings_file, "required file missing: every mission has mission.toml")
     settings = load_settings(settings_file)
     streams = {name: read_stream(file, name) for name, file in _stream_files(root).items()}
+    # the arrow tables are gone, but arrow's allocator keeps what decoding them took
+    # (140-370 MB after reading four hours of 200 Hz IMU): give it back
+    pa.default_memory_pool().release_unused()
     return Mission(settings, streams, root)
 
 
