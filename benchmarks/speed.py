@@ -2,6 +2,7 @@
 USBL 0.1 Hz, forward and forward + RTS smoothing, against a compiled floor.
 
     python benchmarks/speed.py [--minutes 15 60 240] [--filter full] [--repeats 3]
+                               [--transition-store-mb MB]
 
 The missions are the dvl-survey scenario with a USBL added, simulated once at the longest
 length, cut to each length and cached as parquet in a temporary folder for the run. Each
@@ -13,6 +14,8 @@ a multiple of the floor (benchmarks/floor.py: the same strapdown and the same bl
 Phi P Phi^T + Qd at the filter's covariance interval with its state count for the
 mission), the time the process took to load numba's cached code on its first (30 s)
 call, which the timing excludes, then the length scaling of the longest run against 1 h.
+``--transition-store-mb`` sets navfusion.filter.forward.TRANSITION_STORE_MB for the passes
+(0: the smoother rebuilds every transition, at every length).
 """
 
 from __future__ import annotations
@@ -66,8 +69,12 @@ def _memory_mb(field: str) -> float:
     raise RuntimeError(f"no {field} in /proc/self/status")
 
 
-def _timed(folder: str, filter_name: str, smooth: bool, queue) -> None:
+def _timed(folder: str, filter_name: str, smooth: bool, store_mb, queue) -> None:
+    from navfusion.filter import forward
     from navfusion.pipeline import process
+
+    if store_mb is not None:
+        forward.TRANSITION_STORE_MB = store_mb
 
     mission = load_mission(folder)
     started = time.perf_counter()
@@ -82,12 +89,12 @@ def _timed(folder: str, filter_name: str, smooth: bool, queue) -> None:
     queue.put((wall, peak, peak - base, load, len(solution.solution)))
 
 
-def run_pass(folder: str, filter_name: str, smooth: bool):
+def run_pass(folder: str, filter_name: str, smooth: bool, store_mb=None):
     """(wall s, peak RSS MB, MB added by the run, s to load the compiled code, output rows)
     in a fresh process; the mission is in memory before the clock starts."""
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    proc = ctx.Process(target=_timed, args=(folder, filter_name, smooth, queue))
+    proc = ctx.Process(target=_timed, args=(folder, filter_name, smooth, store_mb, queue))
     proc.start()
     result = queue.get()
     proc.join()
@@ -113,6 +120,8 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, nargs="+", default=[15.0, 60.0, 240.0])
     parser.add_argument("--filter", default="full")
     parser.add_argument("--repeats", type=int, default=3, help="passes per row; best time")
+    parser.add_argument("--transition-store-mb", type=float, default=None,
+                        help="forward.TRANSITION_STORE_MB for the passes")  # fmt: skip
     args = parser.parse_args()
     lengths = sorted(args.minutes)
     started = time.perf_counter()
@@ -142,7 +151,8 @@ def main() -> None:
             print(header)
             for smooth in (False, True):
                 # best of the repeats: the time the work takes, not the machine's other load
-                passes = [run_pass(folder, args.filter, smooth) for _ in range(args.repeats)]
+                passes = [run_pass(folder, args.filter, smooth, args.transition_store_mb)
+                          for _ in range(args.repeats)]  # fmt: skip
                 wall = min(p[0] for p in passes)
                 peak_mb, added_mb, load = (max(p[i] for p in passes) for i in (1, 2, 3))
                 results[minutes, smooth] = wall
