@@ -20,6 +20,8 @@ MAX_SUBSTEP = 1.0  # s: longer intervals are split so the series below stays sho
 MIN_TERMS = 4  # the longest chain of F (position <- gyro bias) has length 3
 MAX_TERMS = 20
 TOLERANCE = 1e-17
+# the members of the smoother's store tuple (navfusion.filter.forward.SmootherStore.arrays)
+SLOT, NEXT_SLOT, T_STORE, P_STORE, P_ROW, U_STORE, U_END, CHECKPOINT_AT, CURSOR = range(9)
 
 
 @njit(cache=True)
@@ -489,7 +491,7 @@ def read_transition(row, n: int):
 def keep_transition(e, Phi_c, Qd_c, d, qd, store) -> None:
     """Compose epoch e's step into the transition of the next smoother epoch (next_slot[e]),
     starting afresh after a smoother epoch; nothing without a store (T_store has no rows)."""
-    slot, next_slot, T_store = store[0], store[1], store[2]
+    slot, next_slot, T_store = store[SLOT], store[NEXT_SLOT], store[T_STORE]
     if T_store.shape[0] == 0:
         return
     row = T_store[next_slot[e]]
@@ -501,29 +503,29 @@ def keep_transition(e, Phi_c, Qd_c, d, qd, store) -> None:
 
 
 @njit(cache=True)
+def pin_checkpoint(e: int, store) -> None:
+    """Make smoother epoch e a checkpoint of the covariance log (store_epoch)."""
+    slot, checkpoint_at = store[SLOT], store[CHECKPOINT_AT]
+    if slot[e] >= 0:
+        checkpoint_at[slot[e]] = True
+
+
+@njit(cache=True)
 def log_downdate(e: int, S: np.ndarray, PHt: np.ndarray, store) -> None:
     """Append the update's downdate factor (downdate_factor) to the covariance log of
     smoother epoch e, one row per column; pin the epoch as a checkpoint instead when the
     log is full. Nothing without a log (U_store has no rows)."""
-    slot, U_store, cursor, checkpoint_at = store[0], store[5], store[8], store[7]
+    U_store, cursor = store[U_STORE], store[CURSOR]
     if U_store.shape[0] == 0:
         return
     U = downdate_factor(S, PHt)
     m = U.shape[1]
     if cursor[0] + m > U_store.shape[0]:
-        checkpoint_at[slot[e]] = True
+        pin_checkpoint(e, store)
         return
     for a in range(m):
         U_store[cursor[0] + a] = U[:, a]
     cursor[0] += m
-
-
-@njit(cache=True)
-def pin_checkpoint(e: int, store) -> None:
-    """Make smoother epoch e a checkpoint of the covariance log (store_epoch)."""
-    slot, checkpoint_at = store[0], store[7]
-    if slot[e] >= 0:
-        checkpoint_at[slot[e]] = True
 
 
 @njit(cache=True)
@@ -544,8 +546,8 @@ def store_epoch(e: int, P: np.ndarray, nominal: np.ndarray, variances: np.ndarra
     if variances.shape[0]:
         for i in range(n):
             variances[e, i] = P[i, i]
-    slot, P_store, p_row, u_end, checkpoint_at, cursor = (store[0], store[3], store[4],
-                                                         store[6], store[7], store[8])  # fmt: skip
+    slot, P_store, p_row = store[SLOT], store[P_STORE], store[P_ROW]
+    u_end, checkpoint_at, cursor = store[U_END], store[CHECKPOINT_AT], store[CURSOR]
     j = slot[e]
     if j < 0:
         return

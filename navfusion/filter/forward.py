@@ -194,7 +194,8 @@ class SmootherStore:
             self.U_store = np.empty((rows, self.U_store.shape[1]))
 
     def arrays(self) -> tuple:
-        """The tuple the compiled code reads (eskf.store_epoch names its members)."""
+        """The tuple the compiled code reads, in the order of eskf's member indices (SLOT,
+        NEXT_SLOT, T_STORE, P_STORE, P_ROW, U_STORE, U_END, CHECKPOINT_AT, CURSOR)."""
         return (self.slot, self.next_slot, self.T_store, self.P_store, self.p_row,
                 self.U_store, self.u_end, self.checkpoint_at, self.cursor)  # fmt: skip
 
@@ -209,10 +210,9 @@ class ForwardPass:
     After ``run``, per epoch: X_e (E, 10) nominal navigation states (corrected),
     means (E, 6) the interval-mean bias-corrected gyro and accelerometer rates of the
     interval ending there, omega_e (E, 3) the corrected gyro sample, variances (E, n)
-    (none when smoothing),
-    nominal_store (E, n), corrections (E, n) fed back; when smoothing, ``store``
-    (SmootherStore) the covariance log at the K smoother epochs ``kept``
-    (Schedule.smoother_epochs), ``slot`` mapping an epoch to its row, and the
+    (no rows when smoothing), nominal_store (E, n), corrections (E, n) fed back; when
+    smoothing, ``store`` (SmootherStore) the covariance log at the K smoother epochs
+    ``kept`` (Schedule.smoother_epochs), ``slot`` mapping an epoch to its row, and the
     transitions the smoother would otherwise rebuild. Nothing is kept per IMU sample.
     ``monitor`` checks P after every propagation span and update (navfusion.filter.health:
     NaN always; symmetry and definiteness, after every epoch, in debug mode);
