@@ -1,6 +1,7 @@
 """Currents and model-aiding benchmark (issue 4's target tables).
 
-    python benchmarks/currents.py [--part tamar midwater tactical rls] [--json FILE]
+    python benchmarks/currents.py [--part tamar midwater tactical rls] [--seeds N]
+                                  [--json FILE]
 
 - tamar: per run of tamar-runs, SE (WVAM paper eq. 2) and std of the WVAM, observer and
   filter currents against the truth current, per NED axis, with the run's averaged yaw
@@ -8,9 +9,11 @@
 - midwater: drift over the dvl_no_lock dropout of midwater-dvl-loss (accumulated inside
   the window, navfusion.metrics.accuracy_report) for full, full without the navlog-derived
   WVAM/observer currents, ins-dvl, model aid without current states and ins-depth,
-  forward and smoothed, and what limits the forward figure: the integrated turbulence of
-  the current's depth-uniform part, and full on the same descent without it.
-- tactical: the same window of midwater-dvl-loss-tactical with full.
+  forward and smoothed; the error budget from the filter's own covariance (the velocity
+  sigma when the surface GNSS ends, times the unaided time) and full without the
+  scenario's turbulence; then full over N seeds (default 12, two processes), since one
+  seed's figure is one draw from the spread the covariance predicts.
+- tactical: the same window of midwater-dvl-loss-tactical with full, and its N seeds.
 - rls: RLS over the first DVL-locked minutes of tamar-runs against the batch least-squares
   values of the same data, with the identification error.
 
@@ -28,6 +31,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import json  # noqa: E402
 import time  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
@@ -138,40 +142,85 @@ def midwater(out: dict, scenario: str, filters: dict) -> None:
     out[scenario] = rows
 
 
-def integrated_gauss_markov_sigma(sigma: float, tau: float, duration: float) -> float:
-    """One-sigma of the integral over ``duration`` of a first-order Gauss-Markov process
-    (steady-state ``sigma``, correlation time ``tau``): sqrt(2 sigma^2 tau (T - tau (1 -
-    exp(-T / tau)))), the position error a velocity error of that kind integrates to."""
-    T = duration
-    return float(np.sqrt(2.0 * sigma**2 * tau * (T - tau * (1.0 - np.exp(-T / tau)))))
+def horizontal_sigma(sol, t: float) -> float:
+    """The filter's own one-sigma horizontal position error [m] at the last epoch <= t."""
+    sg = sol.sigmas
+    i = max(int(np.searchsorted(sg["t"].to_numpy(), t, side="right")) - 1, 0)
+    return float(np.hypot(sg["sigma_pos_n"].iloc[i], sg["sigma_pos_e"].iloc[i]))
 
 
-def midwater_limit(out: dict, scenario: str) -> None:
-    """What bounds the forward drift: the part of the current uniform in depth is seen by
-    neither the ADCP (water relative to the vehicle) nor the model (vehicle relative to
-    the water), so its turbulence integrates into position unobserved (the integrated
-    Gauss-Markov sigma over the unaided part of the window, after the surface GNSS);
-    and ``full`` on the same descent with that turbulence switched off."""
+def horizontal_velocity_sigma(sol, t: float) -> float:
+    """The filter's one-sigma horizontal velocity error [m/s] at the last epoch <= t."""
+    sg = sol.sigmas
+    i = max(int(np.searchsorted(sg["t"].to_numpy(), t, side="right")) - 1, 0)
+    return float(np.hypot(sg["sigma_vel_n"].iloc[i], sg["sigma_vel_e"].iloc[i]))
+
+
+def seed_run(scenario: str, seed: int) -> dict:
+    """One seed of the scenario through ``full``, forward and smoothed: the window's drift
+    and the filter's own one-sigma horizontal error at the window's end, in %DT."""
+    mission = simulate(scenario, seed=seed)
+    row: dict = {"seed": seed}
+    for smooth in (False, True):
+        sol = process(mission, "full", smooth=smooth)
+        d = window_drift(sol)
+        key = "smoothed" if smooth else "forward"
+        row[key] = d["final_pct_dt"]
+        row[f"{key}_sigma"] = 100.0 * horizontal_sigma(sol, d["t_end"]) / d["distance_m"]
+    return row
+
+
+def campaign(out: dict, scenario: str, seeds: int, targets: tuple[float, float]) -> None:
+    """``seeds`` seeds of the scenario (its own seed first, then the next ones) on a pool
+    of two processes: each seed draws new sensor errors and a new turbulence, so one run's
+    figure is one draw from a spread that the filter's covariance predicts."""
+    base = load_scenario(scenario)[0].seed
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        rows = list(pool.map(seed_run, [scenario] * seeds, range(base, base + seeds)))
+    table = pd.DataFrame(rows)
+    print(f"  full over {seeds} seeds ({base}..{base + seeds - 1}), %DT final: "
+          "median / RMS / max, runs meeting the target, filter 1-sigma (median)")  # fmt: skip
+    for key, target in zip(("forward", "smoothed"), targets, strict=True):
+        x = table[key].to_numpy()
+        print(f"    {key:<9} {np.median(x):5.2f} / {np.sqrt(np.mean(x**2)):5.2f} / "
+              f"{x.max():5.2f}   {int(np.sum(x <= target))}/{seeds} <= {target}   "
+              f"1-sigma {table[key + '_sigma'].median():.2f}")  # fmt: skip
+    print(
+        "    per seed (forward / smoothed): "
+        + ", ".join(f"{r.seed}: {r.forward:.2f}/{r.smoothed:.2f}" for r in table.itertuples())
+    )
+    out[f"{scenario} seeds"] = rows
+
+
+def midwater_budget(out: dict, scenario: str) -> None:
+    """What bounds the forward drift, from the filter's own covariance. The model and the
+    ADCP see the vehicle's velocity only relative to the water, so the INS velocity error
+    and the part of the current uniform in depth enter them only as a sum; they differ
+    only in their dynamics (the current's ~100 s Gauss-Markov against the INS's
+    Schuler-period drift). The velocity error left when the surface GNSS ends therefore
+    integrates over the unaided descent: its one-sigma times the unaided time is a floor
+    no forward pass can go below. Beside it, ``full`` on the same descent without the
+    scenario's turbulence."""
     spec, _ = load_scenario(scenario)
-    data = spec.model_dump()
-    sigma = np.asarray(data["current"]["turbulence_sigma"], float)
-    tau = float(data["current"]["turbulence_tau"])
-    surface = float(data["plan"][0]["duration"])
     mission = simulate(scenario)
-    w = window_drift(process(mission, "full"))
-    unaided = w["t_end"] - w["t_start"] - surface
-    per_axis = [integrated_gauss_markov_sigma(s, tau, unaided) for s in sigma[:2]]
-    bound = 100.0 * float(np.hypot(*per_axis)) / w["distance_m"]
+    sol = process(mission, "full")
+    w = window_drift(sol)
+    t_gnss = float(mission.get("gnss")["t"].max())
+    sigma_v = horizontal_velocity_sigma(sol, t_gnss)
+    floor = 100.0 * sigma_v * (w["t_end"] - t_gnss) / w["distance_m"]
+    sigma_end = 100.0 * horizontal_sigma(sol, w["t_end"]) / w["distance_m"]
+    data = spec.model_dump()
     data["current"]["turbulence_sigma"] = [0.0, 0.0, 0.0]
     calm = window_drift(process(simulate(ScenarioSpec.model_validate(data)), "full"))
-    print(
-        f"  limit: turbulence {sigma[0]:.3f} m/s over {tau:.0f} s uniform in depth, "
-        f"integrated over {unaided:.0f} s unaided, is {bound:.2f} %DT (1 sigma, horizontal)"
-    )
-    print(f"  full forward on the same descent without that turbulence: "
+    print(f"  budget: horizontal velocity 1-sigma when the surface GNSS ends ({t_gnss:.0f} s) "
+          f"{sigma_v:.4f} m/s, x {w['t_end'] - t_gnss:.0f} s unaided = {floor:.2f} %DT; "
+          f"the filter's 1-sigma at the window's end {sigma_end:.2f} %DT")  # fmt: skip
+    print(f"  full forward on the same descent without the turbulence: "
           f"{calm['final_pct_dt']:.2f} %DT (with it: {w['final_pct_dt']:.2f})")  # fmt: skip
-    out[f"{scenario} limit"] = {
-        "turbulence_bound_pct_dt": bound,
+    out[f"{scenario} budget"] = {
+        "velocity_sigma_at_gnss_end": sigma_v,
+        "velocity_floor_pct_dt": floor,
+        "forward_sigma_pct_dt": sigma_end,
         "full_forward_without_turbulence": calm["final_pct_dt"],
     }
 
@@ -212,6 +261,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", nargs="*", default=["tamar", "midwater", "tactical", "rls"])
     parser.add_argument("--json", default=None)
+    parser.add_argument("--seeds", type=int, default=12, help="seeds of the midwater campaigns")
     args = parser.parse_args()
     out: dict = {}
     no_motion = ("aiding.wvam", "aiding.observer")
@@ -223,12 +273,14 @@ def main() -> None:
             "model aid, no current states": variant("model-aided", ["states.current"]),
             "ins-depth": load_filter("ins-depth"),
         })  # fmt: skip
-        midwater_limit(out, "midwater-dvl-loss")
+        midwater_budget(out, "midwater-dvl-loss")
+        campaign(out, "midwater-dvl-loss", args.seeds, (0.5, 0.2))
     if "tactical" in args.part:
         midwater(out, "midwater-dvl-loss-tactical", {
             "full": load_filter("full"),
             "full without navlog WVAM/observer": variant("full", no_motion),
         })  # fmt: skip
+        campaign(out, "midwater-dvl-loss-tactical", args.seeds, (1.0, 0.2))
     if "tamar" in args.part:
         tamar(out)
     if "rls" in args.part:
