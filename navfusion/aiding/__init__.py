@@ -16,9 +16,17 @@ from navfusion.aiding.base import Aid
 from navfusion.aiding.current_fix import CurrentFixAid
 from navfusion.aiding.depth import DepthAid
 from navfusion.aiding.dvl import DvlAid, bottom_lock
+from navfusion.aiding.force_balance import body_velocity, surge_acceleration
 from navfusion.aiding.gnss import GnssAid
-from navfusion.aiding.model_velocity import ModelVelocityAid, imu_model_inputs, rls_params
+from navfusion.aiding.model_velocity import (
+    ModelVelocityAid,
+    block_means,
+    imu_model_inputs,
+    rls_params,
+)
 from navfusion.aiding.usbl import UsblAid
+from navfusion.catalog import entry_path, read_toml
+from navfusion.earth import normal_gravity
 from navfusion.errors import MissionError
 from navfusion.filter.config import FilterConfig
 from navfusion.filter.states import StateLayout
@@ -118,10 +126,45 @@ def _model_velocity(mission, config, layout):
     dvl = mission.get("dvl")
     if c.identify == "rls" and dvl is not None:
         params, _, _ = rls_params(params, inputs, dvl, mission.get("adcp"), c.forgetting)
+    balance = None
+    if c.surge == "force_balance":
+        du_dt = _surge_acceleration(mission, config, imu, accel, inputs)
+        balance = (du_dt, _mass_ratio(mission, config, params), c.surge_sigma)
     return ModelVelocityAid.from_inputs(
-        params, inputs, c.rate, sigma=c.sigma, datum_height=mission.settings.datum.height,
-        layout=layout, grid=config.profile_grid(),
+        params, inputs, c.rate, balance, sigma=c.sigma,
+        datum_height=mission.settings.datum.height, layout=layout, grid=config.profile_grid(),
     )  # fmt: skip
+
+
+def _surge_acceleration(mission, config, imu, accel, inputs):
+    """Kinematic surge acceleration on the model-input grid (force_balance.
+    surge_acceleration), with attitude, position and velocity over ground from a forward
+    pass of this filter with the calm-water surge: the INS's pitch, good to 0.01 deg,
+    where the navlog's is not."""
+    from navfusion.pipeline import process
+
+    calm = config.aiding.model_velocity.model_copy(update={"surge": "calm_water"})
+    first = process(mission, config.model_copy(
+        update={"aiding": config.aiding.model_copy(update={"model_velocity": calm})}
+    )).solution  # fmt: skip
+    t = inputs[0]
+    at = {k: np.interp(t, first["t"], first[k]) for k in ("lat", "depth", "vn", "ve", "vd")}
+    roll, pitch = (np.radians(np.interp(t, first["t"], first[k])) for k in ("roll", "pitch"))
+    yaw = np.interp(t, first["t"], np.unwrap(np.radians(first["yaw"].to_numpy(float))))
+    v_b = body_velocity(roll, pitch, yaw, np.column_stack([at["vn"], at["ve"], at["vd"]]))
+    height = mission.settings.datum.height - at["depth"]
+    g_down = np.array([normal_gravity(lat, h)[2]
+                       for lat, h in zip(np.radians(at["lat"]), height, strict=True)])  # fmt: skip
+    _, f = block_means(imu["t"].to_numpy(float), accel[:, :1])
+    return surge_acceleration(f[:, 0], pitch, g_down, v_b, inputs[3], inputs[5])
+
+
+def _mass_ratio(mission, config, params) -> float:
+    """m / m_x of the force balance: the vehicle entry's [vehicle] mass over the model's
+    surge mass, else 1 (for a slender hull X_udot is about 1 % of m)."""
+    name = config.aiding.model_velocity.params or f"{mission.settings.vehicle.name}-3dof"
+    mass = read_toml(entry_path("vehicles", name)).get("vehicle", {}).get("mass")
+    return float(mass) / params.surge_mass if mass else 1.0
 
 
 @lru_cache(maxsize=8)

@@ -108,7 +108,9 @@ def measure(kind, start, count, items, params, layout_idx, augmented, top, thick
     z = items[start, :3].copy()
     if kind == MODEL_VELOCITY:
         nu, H = _through_water(z, x_nav, nominal, depth, augmented, top, thickness)
-        return _done(nu, H, np.eye(3) * params[0])
+        R = np.eye(3) * params[0]
+        R[0, 0] = items[start, 3]  # the surge row's own variance (force balance)
+        return _done(nu, H, R)
     H = np.zeros((3, n))  # CURRENT_FIX
     c, dc_dd = current_at(nominal, augmented, top, thickness, depth, H)
     H[:, 2] += dc_dd

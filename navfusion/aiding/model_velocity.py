@@ -14,6 +14,7 @@ from numba import njit
 
 from navfusion.aiding.base import MODEL_VELOCITY, Aid
 from navfusion.aiding.dvl import bottom_lock
+from navfusion.aiding.force_balance import force_balance_surge
 from navfusion.filter.states import ProfileGrid, StateLayout, current_at, grid_args
 from navfusion.model import (
     ThreeDofParams,
@@ -22,11 +23,21 @@ from navfusion.model import (
     simulate_calm_water,
     time_derivative,
 )
+from navfusion.model.three_dof import stack_inputs
 from navfusion.rotation import quat_to_dcm, skew
 
 INPUT_RATE = 10.0  # Hz: model inputs are block means of the IMU at this rate
 DERIVATIVE_WINDOW = 1.0  # s, Savitzky-Golay window of qdot, rdot and the RLS accelerations
 CURRENT_WINDOW = 61  # ADCP ensembles averaged into the current that RLS subtracts
+
+
+def block_means(t_imu, values):
+    """Block means of IMU columns on the model's 10 Hz grid: (t at each block's last
+    sample, means); the grid imu_model_inputs returns."""
+    step = max(1, int(round(1.0 / (INPUT_RATE * np.median(np.diff(t_imu))))))
+    starts = np.arange(0, len(t_imu) - step + 1, step)
+    means = np.add.reduceat(values, starts, axis=0)[: len(starts)] / step
+    return t_imu[starts + step - 1], means
 
 
 def imu_model_inputs(t_imu, gyro, accel, rpm_t, rpm, pitch_t=None, pitch_deg=None):
@@ -38,14 +49,11 @@ def imu_model_inputs(t_imu, gyro, accel, rpm_t, rpm, pitch_t=None, pitch_deg=Non
     5.101: levelling; the AUV's accelerations of a few cm/s^2 bias it by < 0.5 deg, and
     theta enters only the small hydrostatic terms a8 sin(theta), g8 cos(theta)).
     """
-    step = max(1, int(round(1.0 / (INPUT_RATE * np.median(np.diff(t_imu))))))
-    starts = np.arange(0, len(t_imu) - step + 1, step)
-    t = t_imu[starts + step - 1]
-    w = np.add.reduceat(gyro, starts, axis=0)[: len(starts)] / step
-    f = np.add.reduceat(accel, starts, axis=0)[: len(starts)] / step
+    t, w = block_means(t_imu, gyro)
     if pitch_t is not None:
         theta = np.radians(np.interp(t, pitch_t, pitch_deg))
     else:
+        _, f = block_means(t_imu, accel)
         theta = np.arctan2(f[:, 0], np.hypot(f[:, 1], f[:, 2]))
     q, r = w[:, 1], w[:, 2]
     qdot = time_derivative(t, q, DERIVATIVE_WINDOW)
@@ -82,12 +90,14 @@ def rls_params(template: ThreeDofParams, inputs, dvl, adcp, forgetting: float):
 
 
 class ModelVelocityAid(Aid):
-    """z = nu_r, the model's calm-water velocity through water in body axes.
+    """z = nu_r, the model's velocity through water in body axes.
 
     Model: z = C_bn^T (v_n - c(d)), c(d) the current at the vehicle's depth
     (navfusion.filter.states.current_at). Jacobians for dx = truth - estimate, with
     w = v_n - c: d/d dv_n = C^T, d/d psi = C^T [w x], d/d(current, layers) = -C^T dc/dx,
-    d/d dD = -C^T dc/dd. Samples are taken every 1/rate s of the calm-water run.
+    d/d dD = -C^T dc/dd. Samples are taken every 1/rate s of the calm-water run. The
+    noise is sigma^2 per axis; ``surge_variance`` (per sample) replaces the surge row's
+    where the surge comes from the force balance (navfusion.aiding.force_balance).
     """
 
     stream = "model_velocity"
@@ -96,23 +106,36 @@ class ModelVelocityAid(Aid):
     reacquire = slice(3, 6)
 
     def __init__(self, t, nu_r_b, sigma: float, datum_height: float, layout: StateLayout,
-                 grid: ProfileGrid | None):  # fmt: skip
+                 grid: ProfileGrid | None, surge_variance=None):  # fmt: skip
         nu_r_b = np.asarray(nu_r_b, dtype=float)
         super().__init__(t, nu_r_b, layout)
-        self.pack(nu_r_b, sigma**2, datum_height)
+        if surge_variance is None:
+            surge_variance = np.full(len(nu_r_b), sigma**2)
+        self.pack(np.column_stack([nu_r_b, surge_variance]), sigma**2, datum_height)
         self.grid_args = grid_args(grid)
         self.samples = np.ones(len(self.t), np.int64)
 
     @classmethod
-    def from_inputs(cls, params: ThreeDofParams, inputs, rate: float, **kwargs):
+    def from_inputs(cls, params: ThreeDofParams, inputs, rate: float, balance=None, **kwargs):
         """Run the calm-water model over the inputs and sample it at the multiples of
-        1/rate s inside them."""
+        1/rate s inside them. ``balance`` = (du_dt, mass_ratio, surge_sigma) takes the
+        surge from the force balance with the kinematic surge acceleration du_dt on the
+        input grid, keeping the calm-water surge (and sigma) where it has no root."""
         u, v, w = simulate_calm_water(params, *inputs)
         t = inputs[0]
         # on whole multiples of 1/rate of the mission clock, where the other aids' samples
         # fall too: shared epochs, not one more covariance epoch per sample
         ts = np.arange(np.ceil(t[0] * rate), np.floor(t[-1] * rate) + 1) / rate
         nu = np.column_stack([np.interp(ts, t, x) for x in (u, v, w)])
+        if balance is not None:
+            du_dt, mass_ratio, surge_sigma = balance
+            stacked = stack_inputs(*inputs[1:])
+            u_fb = force_balance_surge(params, stacked, u, v, w, du_dt, mass_ratio)
+            u_fb = np.interp(ts, t, u_fb)
+            solved = np.isfinite(u_fb)
+            nu[solved, 0] = u_fb[solved]
+            sigma = kwargs["sigma"]
+            kwargs["surge_variance"] = np.where(solved, surge_sigma**2, sigma**2)
         return cls(ts, nu, **kwargs)
 
 

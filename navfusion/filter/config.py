@@ -81,6 +81,10 @@ class ModelVelocityConfig(AidConfig):
     re-identifies the coefficients from this mission's DVL-locked spans first (observer
     paper eq. 9), with ``forgetting``. ``sigma`` [m/s] per axis is the model's error
     through water; one sample every 1/``rate`` s (model errors are correlated over seconds).
+    ``surge = "force_balance"`` takes the surge from the force balance with the water's
+    acceleration (navfusion.aiding.force_balance), error ``surge_sigma`` [m/s]; its
+    attitude and velocity over ground come from a first forward pass of the same filter
+    with the calm-water surge, so the run costs one forward pass more.
     """
 
     sigma: Positive = 0.03
@@ -88,6 +92,8 @@ class ModelVelocityConfig(AidConfig):
     params: str | None = None
     identify: Literal["file", "rls"] = "file"
     forgetting: Annotated[float, Field(gt=0, le=1)] = 1.0
+    surge: Literal["calm_water", "force_balance"] = "calm_water"
+    surge_sigma: Positive = 0.01
 
 
 class CurrentFixConfig(AidConfig):
