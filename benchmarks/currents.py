@@ -5,7 +5,9 @@
 
 - tamar: per run of tamar-runs, SE (WVAM paper eq. 2) and std of the WVAM, observer and
   filter currents against the truth current, per NED axis, with the run's averaged yaw
-  and pitch deviations (layout of the WVAM paper's Table 1 and Figure 7).
+  and pitch deviations (layout of the WVAM paper's Table 1 and Figure 7): the filter at
+  every output epoch and at the ADCP's ensembles (filter@adcp), and the same filter with
+  the calm-water model's surge and sway (filter-calm).
 - midwater: drift over the dvl_no_lock dropout of midwater-dvl-loss (accumulated inside
   the window, navfusion.metrics.accuracy_report) for full, full without the navlog-derived
   WVAM/observer currents, ins-dvl, model aid without current states and ins-depth,
@@ -51,10 +53,11 @@ PAPERS = (
     "in calm runs, <= 0.05 m/s where deviations pass 8 deg (WVAM exceeded 0.1 m/s there)"
 )
 # a tidal estuary: the uniform part of the current is turbulence of tenths of m/s over
-# seconds, so the current must be measured at the DVL's rate: model velocity at 5 Hz
+# seconds, so the current must be measured at the DVL's rate: model velocity at 5 Hz, its
+# surge and sway with the water's acceleration (navfusion.aiding.force_balance)
 ESTUARY = {
     "states": {"current": {"sigma": 0.3, "correlation_time": 10.0}},
-    "aiding": {"model_velocity": {"rate": 5.0, "sigma": 0.02}},
+    "aiding": {"model_velocity": {"rate": 5.0, "sigma": 0.02, "surge": "force_balance"}},
 }
 
 
@@ -84,6 +87,11 @@ def tamar(out: dict) -> None:
     config = variant("full", name="full-estuary", **ESTUARY)
     started = time.perf_counter()
     sol = process(mission, config)
+    # the same filter with the calm-water model (the papers' model), for comparison
+    calm = variant("full", name="full-estuary-calm", states=ESTUARY["states"],
+                   aiding={"model_velocity": {**ESTUARY["aiding"]["model_velocity"],
+                                              "surge": "calm_water"}})  # fmt: skip
+    calm_filter = process(mission, calm).currents.query("method == 'filter'")
     print(f"\ntamar-runs, filter full (estuary current tuning {ESTUARY}), "
           f"{time.perf_counter() - started:.0f} s")  # fmt: skip
     print(PAPERS)
@@ -94,14 +102,16 @@ def tamar(out: dict) -> None:
     rows = []
     # the filter also at the ADCP's ensembles only: the instants the papers compare at
     # (their reference is the ADCP); between ensembles the estuary's current moves faster
-    # than anything but the calm-water model can follow
+    # than anything but the model can follow
     ensembles = np.unique(mission.get("adcp")["t"].to_numpy(float))
     filt = sol.currents[sol.currents["method"] == "filter"]
     t_filt = filt["t"].to_numpy()
     k = np.searchsorted(t_filt, ensembles + 1e-9, side="right") - 1  # the epoch it was fused at
     k = np.unique(k[(k >= 0) & (ensembles - t_filt[np.maximum(k, 0)] < 0.01)])
     at_adcp = filt.iloc[k].assign(method="filter@adcp")
-    estimates = pd.concat([sol.currents, at_adcp], ignore_index=True)
+    estimates = pd.concat(
+        [sol.currents, at_adcp, calm_filter.assign(method="filter-calm")], ignore_index=True
+    )
     for r, (a, b) in enumerate(runs, 1):
         yaw_dev, pitch_dev = deviations(truth, (a, b))
         for method, est in estimates.groupby("method", sort=False):

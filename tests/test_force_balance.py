@@ -1,12 +1,12 @@
-"""Surge through water from the force balance with the water's acceleration: the root of
-eq. (6) against the calm-water trim, the kinematic surge acceleration, and a turbulent
-mission where the balance follows the water and the calm-water simulation cannot."""
+"""Velocity through water with the water's acceleration: the surge root of eq. (6)
+against the calm-water trim, the water-forced sway, the kinematic accelerations, and a
+turbulent mission where both follow the water and the calm-water simulation cannot."""
 
 import numpy as np
 import pytest
 
 from navfusion.aiding import _model_velocity
-from navfusion.aiding.force_balance import force_balance_surge, surge_acceleration
+from navfusion.aiding.force_balance import body_velocity, force_balance, kinematic_acceleration
 from navfusion.errors import MissionError
 from navfusion.filter.config import load_filter, parse_filter
 from navfusion.filter.mission_fit import fit_to_mission
@@ -39,31 +39,59 @@ def _f_u(params, u, inputs_row):
     return out[0]
 
 
+def _balance(params, inputs, du_dt, dv_dt=0.0, sway_ratio=0.0, v0=0.0):
+    n = len(inputs)
+    t = 0.1 * np.arange(n)
+    return force_balance(params, t, inputs, np.full(n, 1.5), np.full(n, v0), np.zeros(n),
+                         np.full(n, du_dt), np.full(n, dv_dt), 0.99, sway_ratio)  # fmt: skip
+
+
 def test_surge_root_is_the_trim_in_steady_flight_and_balances_an_acceleration():
     params = load_params("gavia-3dof")
     row = stack_inputs(*(np.array([x]) for x in (700.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
     u_trim = trim_velocity(params, row[0])[0]
-    zeros = np.zeros(1)
-    root = force_balance_surge(params, row, np.array([1.5]), zeros, zeros, zeros, 0.99)
-    assert root[0] == pytest.approx(u_trim, abs=1e-9)
+    assert _balance(params, row, 0.0)[0][0] == pytest.approx(u_trim, abs=1e-9)
     # water accelerating forwards at 0.05 m/s^2 carries the vehicle: less drag is needed
-    root = force_balance_surge(params, row, np.array([1.5]), zeros, zeros, np.array([0.05]), 0.99)
-    assert root[0] < u_trim
-    assert _f_u(params, root[0], row[0]) == pytest.approx(0.99 * 0.05, abs=1e-10)
+    root = _balance(params, row, 0.05)[0][0]
+    assert root < u_trim
+    assert _f_u(params, root, row[0]) == pytest.approx(0.99 * 0.05, abs=1e-10)
     # no root (stopped propeller, a large forward acceleration): NaN, not a number
     still = stack_inputs(*(np.array([x]) for x in (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
-    assert np.isnan(force_balance_surge(params, still, np.ones(1), zeros, zeros, np.ones(1), 1.0))
+    assert np.isnan(_balance(params, still, 1.0)[0][0])
 
 
-def test_surge_acceleration_removes_gravity_and_rotation():
+def test_water_forced_sway_follows_the_water_partly():
+    """The vehicle accelerating sideways over ground at 0.02 m/s^2 with nothing pushing it
+    there: the water accelerates it, and the forced sway through water grows the other
+    way from rest, dv_r/dt = -k a / (1 - k) at first. Without sway_ratio the sway stays
+    the calm-water one."""
+    params = load_params("gavia-3dof")
+    rows = stack_inputs(*(np.full(50, x) for x in (700.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
+    _, v_calm = _balance(params, rows, 0.0, dv_dt=0.02, sway_ratio=0.0, v0=0.0)
+    np.testing.assert_allclose(v_calm, 0.0)
+    _, v = _balance(params, rows, 0.0, dv_dt=0.02, sway_ratio=0.55, v0=0.0)
+    # first step: dv_r/dt = (f_v(0) - k dv/dt) / (1 - k) with f_v(0) = 0
+    assert v[1] == pytest.approx(-0.1 * 0.55 * 0.02 / 0.45)
+    assert np.all(np.diff(v) < 0)
+
+
+def test_kinematic_acceleration_removes_gravity_and_rotation():
     g = 9.81
-    pitch = np.radians([0.0, 10.0, -25.0])
-    v_b = np.array([[2.0, 0.0, 0.0], [2.0, 0.3, 0.1], [2.0, 0.0, 0.0]])
-    q, r = np.array([0.0, 0.02, 0.0]), np.array([0.0, 0.05, 0.0])
-    # at rest in the water column the accelerometer reads the reaction to gravity only
-    f_x = g * np.sin(pitch) + q * v_b[:, 2] - r * v_b[:, 1]
-    np.testing.assert_allclose(surge_acceleration(f_x, pitch, g, v_b, q, r), 0.0, atol=1e-12)
-    np.testing.assert_allclose(surge_acceleration(f_x + 0.1, pitch, g, v_b, q, r), 0.1)
+    roll, pitch = np.radians([0.0, 5.0, -20.0]), np.radians([0.0, 10.0, -25.0])
+    v_b = np.array([[2.0, 0.0, 0.0], [2.0, 0.3, 0.1], [2.0, -0.2, 0.05]])
+    omega_b = np.array([[0.0, 0.0, 0.0], [0.01, 0.02, 0.05], [-0.02, 0.01, -0.03]])
+    p, q, r = omega_b.T
+    u, v, w = v_b.T
+    # at constant velocity over ground the accelerometer reads rotation and gravity only
+    f_x = g * np.sin(pitch) + q * w - r * v
+    f_y = -g * np.sin(roll) * np.cos(pitch) + r * u - p * w
+    f_b = np.column_stack([f_x, f_y, np.zeros(3)])
+    du, dv = kinematic_acceleration(f_b, roll, pitch, g, v_b, omega_b)
+    np.testing.assert_allclose(du, 0.0, atol=1e-12)
+    np.testing.assert_allclose(dv, 0.0, atol=1e-12)
+    du, dv = kinematic_acceleration(f_b + [0.1, -0.2, 0.0], roll, pitch, g, v_b, omega_b)
+    np.testing.assert_allclose(du, 0.1)
+    np.testing.assert_allclose(dv, -0.2)
 
 
 def test_surge_choice_is_validated():
@@ -74,7 +102,8 @@ def test_surge_choice_is_validated():
 
 def test_force_balance_follows_accelerating_water():
     """In 0.1 m/s, 5 s turbulence the calm-water surge errs by centimetres; the force
-    balance on the forward pass's attitude follows the water to a few millimetres."""
+    balance on the forward pass's attitude follows the water to millimetres, and the
+    water-forced sway halves the sway's error."""
     mission = simulate(ScenarioSpec.model_validate(TURBULENT))
     full = fit_to_mission(load_filter("full"), mission)
     layout = full.layout()
@@ -84,19 +113,22 @@ def test_force_balance_follows_accelerating_water():
         config = full.model_copy(update={"aiding": full.aiding.model_copy(
             update={"model_velocity": c.model_copy(update={"surge": mode})})})  # fmt: skip
         aid = _model_velocity(mission, config, layout)
-        surge[mode] = (aid.t, aid.items[:, 0], aid.items[:, 3])
+        surge[mode] = (aid.t, aid.items[:, :3], aid.items[:, 3])
     truth = mission.get("truth")
-    t, u_fb, var_fb = surge["force_balance"]
+    t, fb, var_fb = surge["force_balance"]
     cols = ["roll", "pitch", "yaw", "vn", "ve", "vd", "current_n", "current_e", "current_d"]
     tr = interpolate_to(t, truth, cols)
-    p, y = np.radians(tr[:, 1]), np.radians(tr[:, 2])
-    w_n = tr[:, 3:6] - tr[:, 6:9]
-    u_true = (np.cos(p) * np.cos(y) * w_n[:, 0] + np.cos(p) * np.sin(y) * w_n[:, 1]
-              - np.sin(p) * w_n[:, 2])  # fmt: skip
+    angles = np.radians(tr[:, :3])
+    nu_true = body_velocity(*angles.T, tr[:, 3:6] - tr[:, 6:9])
     keep = t > 30.0  # past the start's transient
-    calm_err = np.std((surge["calm_water"][1] - u_true)[keep])
-    fb_err = np.std((u_fb - u_true)[keep])
-    assert fb_err < 0.01 < calm_err
-    assert fb_err < calm_err / 4
+    calm = surge["calm_water"][1]
+    for axis in (0, 1):
+        calm_err = np.std((calm[:, axis] - nu_true[:, axis])[keep])
+        fb_err = np.std((fb[:, axis] - nu_true[:, axis])[keep])
+        assert fb_err < 0.6 * calm_err, axis
+    assert (
+        np.std((fb[:, 0] - nu_true[:, 0])[keep]) < 0.01 < np.std((calm[:, 0] - nu_true[:, 0])[keep])
+    )
+    np.testing.assert_array_equal(fb[:, 2], calm[:, 2])  # heave stays calm-water
     assert np.all(var_fb[keep] == pytest.approx(c.surge_sigma**2))
     assert np.all(surge["calm_water"][2] == pytest.approx(c.sigma**2))

@@ -16,7 +16,7 @@ from navfusion.aiding.base import Aid
 from navfusion.aiding.current_fix import CurrentFixAid
 from navfusion.aiding.depth import DepthAid
 from navfusion.aiding.dvl import DvlAid, bottom_lock
-from navfusion.aiding.force_balance import body_velocity, surge_acceleration
+from navfusion.aiding.force_balance import body_velocity, kinematic_acceleration
 from navfusion.aiding.gnss import GnssAid
 from navfusion.aiding.model_velocity import (
     ModelVelocityAid,
@@ -31,6 +31,7 @@ from navfusion.errors import MissionError
 from navfusion.filter.config import FilterConfig
 from navfusion.filter.states import StateLayout
 from navfusion.sensor_specs import load_sensor
+from navfusion.sim.vehicle import GaviaParams, spheroid_added_mass
 
 
 def _dvl(df, mission, config, layout):
@@ -128,19 +129,19 @@ def _model_velocity(mission, config, layout):
         params, _, _ = rls_params(params, inputs, dvl, mission.get("adcp"), c.forgetting)
     balance = None
     if c.surge == "force_balance":
-        du_dt = _surge_acceleration(mission, config, imu, accel, inputs)
-        balance = (du_dt, _mass_ratio(mission, config, params), c.surge_sigma)
+        du_dt, dv_dt = _kinematics(mission, config, imu, gyro, accel, inputs)
+        balance = (du_dt, dv_dt, *_mass_ratios(mission, config, params), c.surge_sigma)
     return ModelVelocityAid.from_inputs(
         params, inputs, c.rate, balance, sigma=c.sigma,
         datum_height=mission.settings.datum.height, layout=layout, grid=config.profile_grid(),
     )  # fmt: skip
 
 
-def _surge_acceleration(mission, config, imu, accel, inputs):
-    """Kinematic surge acceleration on the model-input grid (force_balance.
-    surge_acceleration), with attitude, position and velocity over ground from a forward
-    pass of this filter with the calm-water surge: the INS's pitch, good to 0.01 deg,
-    where the navlog's is not."""
+def _kinematics(mission, config, imu, gyro, accel, inputs):
+    """Kinematic surge and sway accelerations on the model-input grid
+    (force_balance.kinematic_acceleration), with attitude, position and velocity over
+    ground from a forward pass of this filter with the calm-water surge: the INS's roll
+    and pitch, good to 0.01 deg, where the navlog's are not."""
     from navfusion.pipeline import process
 
     calm = config.aiding.model_velocity.model_copy(update={"surge": "calm_water"})
@@ -155,16 +156,28 @@ def _surge_acceleration(mission, config, imu, accel, inputs):
     height = mission.settings.datum.height - at["depth"]
     g_down = np.array([normal_gravity(lat, h)[2]
                        for lat, h in zip(np.radians(at["lat"]), height, strict=True)])  # fmt: skip
-    _, f = block_means(imu["t"].to_numpy(float), accel[:, :1])
-    return surge_acceleration(f[:, 0], pitch, g_down, v_b, inputs[3], inputs[5])
+    t_imu = imu["t"].to_numpy(float)
+    _, f_b = block_means(t_imu, accel)
+    _, omega_b = block_means(t_imu, gyro)
+    return kinematic_acceleration(f_b, roll, pitch, g_down, v_b, omega_b)
 
 
-def _mass_ratio(mission, config, params) -> float:
-    """m / m_x of the force balance: the vehicle entry's [vehicle] mass over the model's
-    surge mass, else 1 (for a slender hull X_udot is about 1 % of m)."""
+def _mass_ratios(mission, config, params) -> tuple[float, float]:
+    """(m / m_x, m / m_y) of the force balance from the vehicle entry's [vehicle] table:
+    mass over the model's surge mass (1 without a mass: X_udot is about 1 % of m for a
+    slender hull), and mass over m - Y_vdot with Y_vdot from ``sway_mass`` if given, else
+    the prolate spheroid of its length and diameter (Fossen 2011 ch. 6, Lamb's k-factor);
+    0 (sway stays calm-water) without them."""
     name = config.aiding.model_velocity.params or f"{mission.settings.vehicle.name}-3dof"
-    mass = read_toml(entry_path("vehicles", name)).get("vehicle", {}).get("mass")
-    return float(mass) / params.surge_mass if mass else 1.0
+    vehicle = read_toml(entry_path("vehicles", name)).get("vehicle", {})
+    mass = vehicle.get("mass")
+    if not mass:
+        return 1.0, 0.0
+    sway_mass = vehicle.get("sway_mass")
+    if sway_mass is None and vehicle.get("length") and vehicle.get("diameter"):
+        hull = GaviaParams(length=vehicle["length"], diameter=vehicle["diameter"], mass=mass)
+        sway_mass = mass - spheroid_added_mass(hull)["Y_vdot"]
+    return float(mass) / params.surge_mass, float(mass) / sway_mass if sway_mass else 0.0
 
 
 @lru_cache(maxsize=8)

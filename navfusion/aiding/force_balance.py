@@ -1,25 +1,26 @@
-"""Surge velocity through water from the force balance, with the water's acceleration.
+"""Velocity through water from the force balance, with the water's acceleration.
 
-A calm-water simulation of the 3-DOF model (observer paper eq. 6) cannot know that the
-water accelerates: the vehicle feels that as Fossen's -M_RB nu_c_dot term (Fossen 2011
-eq. 10.11 with a non-constant current, docs/vehicle-model.md), and in surge, where the
-added mass is small, m_x du_r/dt + m du_c/dt = m_x f_u(nu_r) with f_u the right-hand side
-of eq. (6). With du/dt = du_r/dt + du_c/dt the surge acceleration over ground that the IMU
-measures, this is
+A calm-water simulation of the 3-DOF model (observer paper eqs. 6-8) cannot know that the
+water accelerates. The vehicle feels it as Fossen's -M_RB nu_c_dot term (Fossen 2011
+sec. 10.3 with a non-constant current, docs/vehicle-model.md): per axis
+m_i dnu_r/dt + m dnu_c/dt = m_i f_i(nu_r), with f_i the right-hand side of eqs. (6)-(7),
+m_i = m - X_udot (surge) or m - Y_vdot (sway). With dnu/dt = dnu_r/dt + dnu_c/dt the
+acceleration over ground that the IMU measures and k_i = m / m_i:
 
-    f_u(u_r, v_r, w_r; N, theta, q, qdot, r, rdot) = (m / m_x) du/dt + (X_udot / m_x) du_r/dt
+- surge, where the added mass is about 1 % of m: f_u(u_r, v_r, w_r) = k_u du/dt +
+  (1 - k_u) du_r/dt, and the last term is below a millimetre per second, so u_r is the
+  root of f_u(u_r) = k_u du/dt. This is an algebraic balance, not a simulation, and it
+  follows the water however fast the water moves.
+- sway, where m_y is about 1.8 m: dv_r/dt = (f_v(nu_r) - k_v dv/dt) / (1 - k_v), a
+  water-forced simulation, stable for a slender hull (k_v about 0.55).
+- heave stays calm-water: in the Tamar runs its forced form gained nothing, since the
+  water's vertical rotation and the pitch response dominate there.
 
-and the last term is below a millimetre per second for a slender hull (X_udot / m_x is
-about 0.01), so u_r is the root of f_u(u_r) = (m / m_x) du/dt: an algebraic balance, not a
-simulation, which follows the water however fast it moves. The kinematic acceleration is
-Fossen's eq. (3.19) surge row solved for du/dt with the accelerometer's specific force,
-
-    du/dt = f_x + g_x^b - q w + r v,    g^b = C_bn^T g^n (Groves eq. 2.134 normal gravity)
-
-with (u, v, w) the velocity over ground in body axes. g sin(theta) enters it whole, so the
-pitch must be good to 0.01 deg (0.1 deg costs 0.03 m/s): attitude and velocity over
-ground come from a forward pass of the same filter (ModelVelocityAid with ``surge =
-"force_balance"``), not from the navlog's attitude.
+The kinematic accelerations are Fossen's eq. (3.19) rows solved with the accelerometer's
+specific force (kinematic_acceleration). There g sin(theta) and g sin(phi) cos(theta)
+enter whole, so roll and pitch must be good to 0.01 deg (0.1 deg costs 0.03 m/s). Attitude
+and velocity over ground therefore come from a forward pass of the same filter
+(ModelVelocityAid with ``surge = "force_balance"``), not from the navlog's attitude.
 """
 
 from __future__ import annotations
@@ -35,37 +36,56 @@ U_MIN = 0.05  # m/s: below this speed through water the balance's drag term vani
 
 
 @njit(cache=True)
-def _surge_roots(kind, alpha, beta, gamma, thrust_gain, inputs, v_r, w_r, u0, du_dt, ratio):
-    """Newton's root of f_u(u) = ratio * du_dt per sample, from the calm-water u0; where
-    no root is found (df_u/du not negative, or a non-finite step) the sample is NaN."""
+def _surge_root(kind, alpha, beta, gamma, thrust_gain, vel, inp, target, pu, pv, pw, acc):
+    """Newton's root u of f_u(u, vel[1], vel[2]) = target from vel[0]; NaN where there is
+    none (df_u/du not negative, a non-finite step, or below U_MIN)."""
+    u0 = vel[0]
+    for _ in range(NEWTON_STEPS):
+        acceleration(kind, alpha, beta, gamma, thrust_gain, vel, inp, pu, pv, pw, acc)
+        f0 = acc[0] - target
+        vel[0] += NEWTON_DELTA
+        acceleration(kind, alpha, beta, gamma, thrust_gain, vel, inp, pu, pv, pw, acc)
+        vel[0] -= NEWTON_DELTA
+        slope = (acc[0] - target - f0) / NEWTON_DELTA
+        if not slope < 0.0:
+            vel[0] = u0
+            return np.nan
+        vel[0] -= f0 / slope
+        if not np.isfinite(vel[0]):
+            vel[0] = u0
+            return np.nan
+    root = vel[0]
+    vel[0] = u0
+    return root if root > U_MIN else np.nan
+
+
+@njit(cache=True)
+def _balance(kind, alpha, beta, gamma, thrust_gain, t, inputs, u0, v0, w0, du_dt, dv_dt,
+             surge_ratio, sway_ratio, max_step):  # fmt: skip
+    """Surge roots and, with sway_ratio > 0, the water-forced sway integrated by Euler
+    steps of dv_r/dt = (f_v - k dv/dt) / (1 - k), k = m / m_y; restarted from the
+    calm-water sway across steps longer than max_step."""
     n = inputs.shape[0]
-    out = np.full(n, np.nan)
+    u = np.full(n, np.nan)
+    v = v0.copy()
     pu = np.zeros(alpha.shape[0])
     pv = np.zeros(beta.shape[0])
     pw = np.zeros(gamma.shape[0])
     acc = np.zeros(3)
     vel = np.zeros(3)
     for k in range(n):
-        vel[0], vel[1], vel[2] = u0[k], v_r[k], w_r[k]
-        target = ratio * du_dt[k]
-        ok = True
-        for _ in range(NEWTON_STEPS):
+        vel[0], vel[1], vel[2] = u0[k], v[k], w0[k]
+        u[k] = _surge_root(kind, alpha, beta, gamma, thrust_gain, vel, inputs[k],
+                           surge_ratio * du_dt[k], pu, pv, pw, acc)  # fmt: skip
+        if sway_ratio > 0.0 and k + 1 < n:
+            step = t[k + 1] - t[k]
+            if step > max_step:
+                continue  # v[k + 1] keeps the calm-water sway
+            if np.isfinite(u[k]):
+                vel[0] = u[k]
             acceleration(kind, alpha, beta, gamma, thrust_gain, vel, inputs[k], pu, pv, pw, acc)
-            f0 = acc[0] - target
-            vel[0] += NEWTON_DELTA
-            acceleration(kind, alpha, beta, gamma, thrust_gain, vel, inputs[k], pu, pv, pw, acc)
-            vel[0] -= NEWTON_DELTA
-            slope = (acc[0] - target - f0) / NEWTON_DELTA
-            if not slope < 0.0:
-                ok = False
-                break
-            vel[0] -= f0 / slope
-            if not np.isfinite(vel[0]):
-                ok = False
-                break
-        if ok and vel[0] > U_MIN:
-            out[k] = vel[0]
-    return out
+            v[k + 1] = v[k] + step * (acc[1] - sway_ratio * dv_dt[k]) / (1.0 - sway_ratio)
+    return u, v
 
 
 def body_velocity(roll, pitch, yaw, v_n):
@@ -80,22 +100,28 @@ def body_velocity(roll, pitch, yaw, v_n):
     return np.column_stack([u, v, w])
 
 
-def surge_acceleration(f_x, pitch, g_down, v_b, q, r):
-    """du/dt over ground in body axes [m/s^2] (Fossen eq. 3.19 surge row): f_x + g_x^b
-    - q w + r v, with g_x^b = -g sin(theta) the x row of C_bn^T [0, 0, g] (roll does not
-    enter it) and v_b the velocity over ground in body axes, (n, 3)."""
-    return f_x - g_down * np.sin(pitch) - q * v_b[:, 2] + r * v_b[:, 1]
+def kinematic_acceleration(f_b, roll, pitch, g_down, v_b, omega_b):
+    """(du/dt, dv/dt) over ground in body axes [m/s^2], the surge and sway rows of
+    Fossen's eq. (3.19) solved with the accelerometer's specific force f_b (n, 3):
+    du/dt = f_x + g_x^b - q w + r v and dv/dt = f_y + g_y^b - r u + p w, with
+    g_x^b = -g sin(theta) and g_y^b = g sin(phi) cos(theta) the rows of C_bn^T [0, 0, g],
+    v_b the velocity over ground in body axes and omega_b = (p, q, r), both (n, 3)."""
+    u, v, w = v_b[:, 0], v_b[:, 1], v_b[:, 2]
+    p, q, r = omega_b[:, 0], omega_b[:, 1], omega_b[:, 2]
+    du_dt = f_b[:, 0] - g_down * np.sin(pitch) - q * w + r * v
+    dv_dt = f_b[:, 1] + g_down * np.sin(roll) * np.cos(pitch) - r * u + p * w
+    return du_dt, dv_dt
 
 
-def force_balance_surge(params, inputs, u_calm, v_calm, w_calm, du_dt, mass_ratio):
-    """Surge velocity through water [m/s] on the model-input grid from the force balance
-    (module docstring): ``inputs`` as navfusion.model.three_dof.stack_inputs, the
-    calm-water velocity as the Newton start and the sway and heave velocities, ``du_dt``
-    the kinematic surge acceleration, ``mass_ratio`` m / m_x. NaN where no root exists."""
+def force_balance(params, t, inputs, u_calm, v_calm, w_calm, du_dt, dv_dt, surge_ratio,
+                  sway_ratio=0.0, max_step=1.0):  # fmt: skip
+    """Velocity through water (u, v) [m/s] on the model-input grid with the water's
+    acceleration (module docstring): the surge root of the balance, NaN where it has
+    none, and with ``sway_ratio`` m / m_y > 0 the water-forced sway (else the calm-water
+    sway). ``inputs`` as navfusion.model.three_dof.stack_inputs; the calm-water velocity
+    starts the Newton steps and gives the heave."""
     alpha, beta, gamma = params.coefficients
-    return _surge_roots(
-        params.kind_code, alpha, beta, gamma, params.thrust_gain,
-        np.ascontiguousarray(inputs, dtype=float), np.ascontiguousarray(v_calm, dtype=float),
-        np.ascontiguousarray(w_calm, dtype=float), np.ascontiguousarray(u_calm, dtype=float),
-        np.ascontiguousarray(du_dt, dtype=float), float(mass_ratio),
-    )  # fmt: skip
+    f64 = [np.ascontiguousarray(x, dtype=float) for x in (t, inputs, u_calm, v_calm, w_calm,
+                                                        du_dt, dv_dt)]  # fmt: skip
+    return _balance(params.kind_code, alpha, beta, gamma, params.thrust_gain, *f64,
+                    float(surge_ratio), float(sway_ratio), float(max_step))  # fmt: skip

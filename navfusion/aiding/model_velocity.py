@@ -14,7 +14,7 @@ from numba import njit
 
 from navfusion.aiding.base import MODEL_VELOCITY, Aid
 from navfusion.aiding.dvl import bottom_lock
-from navfusion.aiding.force_balance import force_balance_surge
+from navfusion.aiding.force_balance import force_balance
 from navfusion.filter.states import ProfileGrid, StateLayout, current_at, grid_args
 from navfusion.model import (
     ThreeDofParams,
@@ -118,9 +118,11 @@ class ModelVelocityAid(Aid):
     @classmethod
     def from_inputs(cls, params: ThreeDofParams, inputs, rate: float, balance=None, **kwargs):
         """Run the calm-water model over the inputs and sample it at the multiples of
-        1/rate s inside them. ``balance`` = (du_dt, mass_ratio, surge_sigma) takes the
-        surge from the force balance with the kinematic surge acceleration du_dt on the
-        input grid, keeping the calm-water surge (and sigma) where it has no root."""
+        1/rate s inside them. ``balance`` = (du_dt, dv_dt, surge_ratio, sway_ratio,
+        surge_sigma) takes the surge from the force balance and the sway from the
+        water-forced model (navfusion.aiding.force_balance) with the kinematic
+        accelerations on the input grid, keeping the calm-water surge (and sigma) where
+        the balance has no root."""
         u, v, w = simulate_calm_water(params, *inputs)
         t = inputs[0]
         # on whole multiples of 1/rate of the mission clock, where the other aids' samples
@@ -128,12 +130,14 @@ class ModelVelocityAid(Aid):
         ts = np.arange(np.ceil(t[0] * rate), np.floor(t[-1] * rate) + 1) / rate
         nu = np.column_stack([np.interp(ts, t, x) for x in (u, v, w)])
         if balance is not None:
-            du_dt, mass_ratio, surge_sigma = balance
+            du_dt, dv_dt, surge_ratio, sway_ratio, surge_sigma = balance
             stacked = stack_inputs(*inputs[1:])
-            u_fb = force_balance_surge(params, stacked, u, v, w, du_dt, mass_ratio)
+            u_fb, v_fb = force_balance(params, t, stacked, u, v, w, du_dt, dv_dt,
+                                       surge_ratio, sway_ratio)  # fmt: skip
             u_fb = np.interp(ts, t, u_fb)
             solved = np.isfinite(u_fb)
             nu[solved, 0] = u_fb[solved]
+            nu[:, 1] = np.interp(ts, t, v_fb)
             sigma = kwargs["sigma"]
             kwargs["surge_variance"] = np.where(solved, surge_sigma**2, sigma**2)
         return cls(ts, nu, **kwargs)
