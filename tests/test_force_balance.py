@@ -5,7 +5,7 @@ turbulent mission where both follow the water and the calm-water simulation cann
 import numpy as np
 import pytest
 
-from navfusion.aiding import _model_velocity
+from navfusion.aiding import _mass_ratios, _model_velocity, vehicle_params
 from navfusion.aiding.force_balance import body_velocity, force_balance, kinematic_acceleration
 from navfusion.errors import MissionError
 from navfusion.filter.config import load_filter, parse_filter
@@ -73,6 +73,14 @@ def test_water_forced_sway_follows_the_water_partly():
     # first step: dv_r/dt = (f_v(0) - k dv/dt) / (1 - k) with f_v(0) = 0
     assert v[1] == pytest.approx(-0.1 * 0.55 * 0.02 / 0.45)
     assert np.all(np.diff(v) < 0)
+    # a missing acceleration (a gap in the first pass) restarts from the calm-water sway
+    n = len(rows)
+    dv_dt = np.full(n, 0.02)
+    dv_dt[20] = np.nan
+    t = 0.1 * np.arange(n)
+    zeros = np.zeros(n)
+    _, v = force_balance(params, t, rows, np.full(n, 1.5), zeros, zeros, zeros, dv_dt, 0.99, 0.55)
+    assert np.isfinite(v).all() and v[21] == 0.0 and v[22] < 0.0
 
 
 def test_kinematic_acceleration_removes_gravity_and_rotation():
@@ -108,6 +116,9 @@ def test_force_balance_follows_accelerating_water():
     full = fit_to_mission(load_filter("full"), mission)
     layout = full.layout()
     c = full.aiding.model_velocity
+    # Gavia: 70 kg, m - X_udot = 70.746 kg, m - Y_vdot of its 2.7 x 0.2 m spheroid 126.5 kg
+    ratios = _mass_ratios(mission, full, vehicle_params(mission, full))
+    assert ratios == pytest.approx((70.0 / 70.746, 70.0 / 126.51), rel=1e-4)
     surge = {}
     for mode in ("calm_water", "force_balance"):
         config = full.model_copy(update={"aiding": full.aiding.model_copy(

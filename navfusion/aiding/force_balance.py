@@ -64,7 +64,7 @@ def _balance(kind, alpha, beta, gamma, thrust_gain, t, inputs, u0, v0, w0, du_dt
              surge_ratio, sway_ratio, max_step):  # fmt: skip
     """Surge roots and, with sway_ratio > 0, the water-forced sway integrated by Euler
     steps of dv_r/dt = (f_v - k dv/dt) / (1 - k), k = m / m_y; restarted from the
-    calm-water sway across steps longer than max_step."""
+    calm-water sway across steps longer than max_step and after a non-finite input."""
     n = inputs.shape[0]
     u = np.full(n, np.nan)
     v = v0.copy()
@@ -84,7 +84,9 @@ def _balance(kind, alpha, beta, gamma, thrust_gain, t, inputs, u0, v0, w0, du_dt
             if np.isfinite(u[k]):
                 vel[0] = u[k]
             acceleration(kind, alpha, beta, gamma, thrust_gain, vel, inputs[k], pu, pv, pw, acc)
-            v[k + 1] = v[k] + step * (acc[1] - sway_ratio * dv_dt[k]) / (1.0 - sway_ratio)
+            v_next = v[k] + step * (acc[1] - sway_ratio * dv_dt[k]) / (1.0 - sway_ratio)
+            if np.isfinite(v_next):  # else v[k + 1] keeps the calm-water sway: a restart
+                v[k + 1] = v_next
     return u, v
 
 
