@@ -152,18 +152,12 @@ def midwater(out: dict, scenario: str, filters: dict) -> None:
     out[scenario] = rows
 
 
-def horizontal_sigma(sol, t: float) -> float:
-    """The filter's own one-sigma horizontal position error [m] at the last epoch <= t."""
+def horizontal_sigma(sol, t: float, state: str = "pos") -> float:
+    """The filter's own one-sigma horizontal error at the last epoch <= t: position [m]
+    with ``state = "pos"``, velocity [m/s] with ``"vel"``."""
     sg = sol.sigmas
     i = max(int(np.searchsorted(sg["t"].to_numpy(), t, side="right")) - 1, 0)
-    return float(np.hypot(sg["sigma_pos_n"].iloc[i], sg["sigma_pos_e"].iloc[i]))
-
-
-def horizontal_velocity_sigma(sol, t: float) -> float:
-    """The filter's one-sigma horizontal velocity error [m/s] at the last epoch <= t."""
-    sg = sol.sigmas
-    i = max(int(np.searchsorted(sg["t"].to_numpy(), t, side="right")) - 1, 0)
-    return float(np.hypot(sg["sigma_vel_n"].iloc[i], sg["sigma_vel_e"].iloc[i]))
+    return float(np.hypot(sg[f"sigma_{state}_n"].iloc[i], sg[f"sigma_{state}_e"].iloc[i]))
 
 
 def seed_run(scenario: str, seed: int) -> dict:
@@ -216,7 +210,7 @@ def midwater_budget(out: dict, scenario: str) -> None:
     sol = process(mission, "full")
     w = window_drift(sol)
     t_gnss = float(mission.get("gnss")["t"].max())
-    sigma_v = horizontal_velocity_sigma(sol, t_gnss)
+    sigma_v = horizontal_sigma(sol, t_gnss, "vel")
     floor = 100.0 * sigma_v * (w["t_end"] - t_gnss) / w["distance_m"]
     sigma_end = 100.0 * horizontal_sigma(sol, w["t_end"]) / w["distance_m"]
     data = spec.model_dump()

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from navfusion.aiding import _mass_ratios, _model_velocity, vehicle_params
-from navfusion.aiding.force_balance import body_velocity, force_balance, kinematic_acceleration
+from navfusion.aiding.force_balance import force_balance, kinematic_acceleration
+from navfusion.currents.wvam import ned_to_body
 from navfusion.errors import MissionError
 from navfusion.filter.config import load_filter, parse_filter
 from navfusion.filter.mission_fit import fit_to_mission
@@ -130,7 +131,7 @@ def test_force_balance_follows_accelerating_water():
     cols = ["roll", "pitch", "yaw", "vn", "ve", "vd", "current_n", "current_e", "current_d"]
     tr = interpolate_to(t, truth, cols)
     angles = np.radians(tr[:, :3])
-    nu_true = body_velocity(*angles.T, tr[:, 3:6] - tr[:, 6:9])
+    nu_true = ned_to_body(*angles.T, tr[:, 3:6] - tr[:, 6:9])
     keep = t > 30.0  # past the start's transient
     calm = surge["calm_water"][1]
     for axis in (0, 1):

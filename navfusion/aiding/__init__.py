@@ -16,7 +16,7 @@ from navfusion.aiding.base import Aid
 from navfusion.aiding.current_fix import CurrentFixAid
 from navfusion.aiding.depth import DepthAid
 from navfusion.aiding.dvl import DvlAid, bottom_lock
-from navfusion.aiding.force_balance import body_velocity, kinematic_acceleration
+from navfusion.aiding.force_balance import kinematic_acceleration
 from navfusion.aiding.gnss import GnssAid
 from navfusion.aiding.model_velocity import (
     ModelVelocityAid,
@@ -26,12 +26,12 @@ from navfusion.aiding.model_velocity import (
 )
 from navfusion.aiding.usbl import UsblAid
 from navfusion.catalog import entry_path, read_toml
+from navfusion.currents.wvam import ned_to_body
 from navfusion.earth import normal_gravity
 from navfusion.errors import MissionError
 from navfusion.filter.config import FilterConfig
 from navfusion.filter.states import StateLayout
 from navfusion.sensor_specs import load_sensor
-from navfusion.sim.vehicle import GaviaParams, spheroid_added_mass
 
 
 def _dvl(df, mission, config, layout):
@@ -84,15 +84,19 @@ def _adcp(df, mission, config, layout):
     )  # fmt: skip
 
 
-def vehicle_params(mission, config):
-    """The 3-DOF model of the mission's vehicle: the filter's ``model_velocity.params`` (a
-    vehicles/ entry or a TOML path), else the catalogue entry vehicles/NAME-3dof for
-    mission.toml [vehicle] name."""
-    from navfusion.model import load_params
-
+def _vehicle_entry(mission, config) -> str:
+    """The vehicles/ entry (or TOML path) of the model: the filter's
+    ``model_velocity.params``, else vehicles/NAME-3dof for mission.toml [vehicle] name."""
     aid = config.aiding.model_velocity
     name = aid.params if aid is not None else None
-    return load_params(name or f"{mission.settings.vehicle.name}-3dof")
+    return name or f"{mission.settings.vehicle.name}-3dof"
+
+
+def vehicle_params(mission, config):
+    """The 3-DOF model of the mission's vehicle (``_vehicle_entry``)."""
+    from navfusion.model import load_params
+
+    return load_params(_vehicle_entry(mission, config))
 
 
 def _rpm(mission):
@@ -152,7 +156,7 @@ def _kinematics(mission, config, imu, gyro, accel, inputs):
     at = {k: np.interp(t, first["t"], first[k]) for k in ("lat", "depth", "vn", "ve", "vd")}
     roll, pitch = (np.radians(np.interp(t, first["t"], first[k])) for k in ("roll", "pitch"))
     yaw = np.interp(t, first["t"], np.unwrap(np.radians(first["yaw"].to_numpy(float))))
-    v_b = body_velocity(roll, pitch, yaw, np.column_stack([at["vn"], at["ve"], at["vd"]]))
+    v_b = ned_to_body(roll, pitch, yaw, np.column_stack([at["vn"], at["ve"], at["vd"]]))
     height = mission.settings.datum.height - at["depth"]
     g_down = np.array([normal_gravity(lat, h)[2]
                        for lat, h in zip(np.radians(at["lat"]), height, strict=True)])  # fmt: skip
@@ -168,13 +172,14 @@ def _mass_ratios(mission, config, params) -> tuple[float, float]:
     slender hull), and mass over m - Y_vdot with Y_vdot from ``sway_mass`` if given, else
     the prolate spheroid of its length and diameter (Fossen 2011 ch. 6, Lamb's k-factor);
     0 (sway stays calm-water) without them."""
-    name = config.aiding.model_velocity.params or f"{mission.settings.vehicle.name}-3dof"
-    vehicle = read_toml(entry_path("vehicles", name)).get("vehicle", {})
+    vehicle = read_toml(entry_path("vehicles", _vehicle_entry(mission, config))).get("vehicle", {})
     mass = vehicle.get("mass")
     if not mass:
         return 1.0, 0.0
     sway_mass = vehicle.get("sway_mass")
     if sway_mass is None and vehicle.get("length") and vehicle.get("diameter"):
+        from navfusion.sim.vehicle import GaviaParams, spheroid_added_mass  # the hull's physics
+
         hull = GaviaParams(length=vehicle["length"], diameter=vehicle["diameter"], mass=mass)
         sway_mass = mass - spheroid_added_mass(hull)["Y_vdot"]
     return float(mass) / params.surge_mass, float(mass) / sway_mass if sway_mass else 0.0

@@ -90,18 +90,6 @@ def _balance(kind, alpha, beta, gamma, thrust_gain, t, inputs, u0, v0, w0, du_dt
     return u, v
 
 
-def body_velocity(roll, pitch, yaw, v_n):
-    """C_bn^T v_n for arrays of Euler angles [rad] (Groves eq. 2.22) and (n, 3) v_n."""
-    cr, sr = np.cos(roll), np.sin(roll)
-    cp, sp = np.cos(pitch), np.sin(pitch)
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    vn, ve, vd = v_n[:, 0], v_n[:, 1], v_n[:, 2]
-    u = cp * cy * vn + cp * sy * ve - sp * vd
-    v = (sr * sp * cy - cr * sy) * vn + (sr * sp * sy + cr * cy) * ve + sr * cp * vd
-    w = (cr * sp * cy + sr * sy) * vn + (cr * sp * sy - sr * cy) * ve + cr * cp * vd
-    return np.column_stack([u, v, w])
-
-
 def kinematic_acceleration(f_b, roll, pitch, g_down, v_b, omega_b):
     """(du/dt, dv/dt) over ground in body axes [m/s^2], the surge and sway rows of
     Fossen's eq. (3.19) solved with the accelerometer's specific force f_b (n, 3):
