@@ -6,7 +6,7 @@ import numpy as np
 from numba import njit
 
 from navfusion.aiding.base import ADCP, Aid
-from navfusion.filter.states import ProfileGrid, StateLayout, current_at, grid_args
+from navfusion.filter.states import ProfileGrid, StateLayout, current_terms, grid_args
 from navfusion.rotation import quat_to_dcm
 
 
@@ -78,35 +78,40 @@ class AdcpAid(Aid):
 @njit(cache=True)
 def _water_track(vel_b, offset, x_nav, nominal, dt, datum_height, augmented, top, thickness):
     """Innovations (3 m,) and Jacobian (3 m, n) of the AdcpAid model for m bins (compiled:
-    an ensemble of 60 bins every second for hours). Written out element by element: the
-    matrix expressions' 3 x 3 temporaries cost five times the arithmetic."""
+    an ensemble of 60 bins every second for hours). Written out element by element over
+    the few columns each bin touches (navfusion.filter.states.current_terms: the
+    current's three, the layers' four): 3 x 3 temporaries, and sweeps over all n columns
+    per bin, cost several times the arithmetic."""
     m = vel_b.shape[0]
     n = nominal.shape[0]
     C_bn = quat_to_dcm(x_nav[6:10])  # rows of C_nb are its columns
     depth = datum_height - x_nav[2] + x_nav[5] * dt
+    i_cur = augmented[2]
     nu = np.empty(3 * m)
     H = np.zeros((3 * m, n))
-    J = np.zeros((3, n))
-    live = np.zeros(n, np.bool_)
     for k in range(m):
-        J[:, :] = 0.0
-        c, dc_dd = current_at(nominal, augmented, top, thickness, depth + offset[k], J)
-        u0, u1, u2 = c[0] - x_nav[3], c[1] - x_nav[4], c[2] - x_nav[5]
-        for col in range(n):
-            live[col] = J[0, col] != 0.0 or J[1, col] != 0.0 or J[2, col] != 0.0
+        c_n, c_e, c_d, dn, de, k0, f = current_terms(nominal, augmented, top, thickness,
+                                                     depth + offset[k])  # fmt: skip
+        u0, u1, u2 = c_n - x_nav[3], c_e - x_nav[4], c_d - x_nav[5]
         for i in range(3):
             r = 3 * k + i
             c0, c1, c2 = C_bn[0, i], C_bn[1, i], C_bn[2, i]  # row i of C_nb
             nu[r] = vel_b[k, i] - (c0 * u0 + c1 * u1 + c2 * u2)
-            for col in range(n):
-                if live[col]:
-                    H[r, col] = c0 * J[0, col] + c1 * J[1, col] + c2 * J[2, col]
-            H[r, 3] -= c0
-            H[r, 4] -= c1
-            H[r, 5] -= c2
+            if i_cur >= 0:
+                H[r, i_cur] = c0
+                H[r, i_cur + 1] = c1
+                H[r, i_cur + 2] = c2
+            if k0 >= 0:
+                H[r, k0] = c0 * (1.0 - f)
+                H[r, k0 + 1] = c1 * (1.0 - f)
+                H[r, k0 + 2] = c0 * f
+                H[r, k0 + 3] = c1 * f
+            H[r, 3] = -c0
+            H[r, 4] = -c1
+            H[r, 5] = -c2
             # row i of C_nb [u x]
             H[r, 6] = c1 * u2 - c2 * u1
             H[r, 7] = c2 * u0 - c0 * u2
             H[r, 8] = c0 * u1 - c1 * u0
-            H[r, 2] += c0 * dc_dd[0] + c1 * dc_dd[1] + c2 * dc_dd[2]
+            H[r, 2] = c0 * dn + c1 * de
     return nu, H

@@ -6,9 +6,9 @@ import numpy as np
 from numba import njit
 
 from navfusion.aiding.base import DVL, Aid
-from navfusion.earth import omega_ie_n
+from navfusion.earth import earth_rate
 from navfusion.filter.states import VEL, StateLayout
-from navfusion.rotation import quat_to_dcm, skew
+from navfusion.rotation import quat_to_dcm
 
 
 class DvlAid(Aid):
@@ -48,29 +48,64 @@ def bottom_lock(dvl) -> np.ndarray:
 
 
 @njit(cache=True)
-def _bottom_track(z, x_nav, nominal, omega_ib_b, lever_b, lever_skew, n, i_scale, i_mis, i_bias):
-    """Innovation and Jacobian of the bottom-track model of DvlAid (compiled: 5 Hz for hours)."""
-    C_nb = quat_to_dcm(x_nav[6:10]).T.copy()
-    v_n = x_nav[3:6].copy()
-    w_ie = omega_ie_n(x_nav[0])
-    omega_eb_b = omega_ib_b - C_nb @ w_ie
-    u = C_nb @ v_n + np.cross(omega_eb_b, lever_b)
+def _bottom_track(z, x_nav, nominal, omega_ib_b, lever_b, n, i_scale, i_mis, i_bias):
+    """Innovation and Jacobian of the bottom-track model of DvlAid (compiled: 5 Hz for
+    hours), element by element: the 3 x 3 products' temporaries cost more than their
+    arithmetic. D holds the bracket's blocks [C_bn^T | C_bn^T [v_n x] + [l x] C_bn^T
+    [omega_ie_n x] | [l x]], which the gain G multiplies."""
+    C_bn = quat_to_dcm(x_nav[6:10])  # C_bn^T[i, j] = C_bn[j, i]
+    w0, w1, w2 = earth_rate(x_nav[0])
+    v0, v1, v2 = x_nav[3], x_nav[4], x_nav[5]
+    l0, l1, l2 = lever_b[0], lever_b[1], lever_b[2]
+    D = np.zeros((3, 9))
+    u = np.empty(3)
+    e = np.empty(3)  # omega_eb_b
+    for i in range(3):
+        a0, a1, a2 = C_bn[0, i], C_bn[1, i], C_bn[2, i]  # row i of C_bn^T
+        D[i, 0], D[i, 1], D[i, 2] = a0, a1, a2
+        D[i, 3] = a1 * v2 - a2 * v1  # row i of C_bn^T [v x]
+        D[i, 4] = a2 * v0 - a0 * v2
+        D[i, 5] = a0 * v1 - a1 * v0
+        u[i] = a0 * v0 + a1 * v1 + a2 * v2
+        e[i] = omega_ib_b[i] - (a0 * w0 + a1 * w1 + a2 * w2)
+    u[0] += e[1] * l2 - e[2] * l1
+    u[1] += e[2] * l0 - e[0] * l2
+    u[2] += e[0] * l1 - e[1] * l0
+    # [l x] C_bn^T [w x]: row i of [l x] times the rows of C_bn^T [w x]
+    Cw = np.empty((3, 3))
+    for i in range(3):
+        a0, a1, a2 = C_bn[0, i], C_bn[1, i], C_bn[2, i]
+        Cw[i, 0], Cw[i, 1], Cw[i, 2] = a1 * w2 - a2 * w1, a2 * w0 - a0 * w2, a0 * w1 - a1 * w0
+    for c in range(3):
+        D[0, 3 + c] += -l2 * Cw[1, c] + l1 * Cw[2, c]
+        D[1, 3 + c] += l2 * Cw[0, c] - l0 * Cw[2, c]
+        D[2, 3 + c] += -l1 * Cw[0, c] + l0 * Cw[1, c]
+    D[0, 7], D[0, 8] = -l2, l1
+    D[1, 6], D[1, 8] = l2, -l0
+    D[2, 6], D[2, 7] = -l1, l0
     scale = 1.0 + nominal[i_scale] if i_scale >= 0 else 1.0
-    gain = np.eye(3)
+    m0 = m1 = m2 = 0.0
     if i_mis >= 0:
-        gain = gain - skew(nominal[i_mis : i_mis + 3].copy())
-    gain = gain * scale
+        m0, m1, m2 = nominal[i_mis], nominal[i_mis + 1], nominal[i_mis + 2]
+    G = np.empty((3, 3))  # (1 + k) (I - [mu x])
+    G[0, 0], G[0, 1], G[0, 2] = scale, scale * m2, -scale * m1
+    G[1, 0], G[1, 1], G[1, 2] = -scale * m2, scale, scale * m0
+    G[2, 0], G[2, 1], G[2, 2] = scale * m1, -scale * m0, scale
     H = np.zeros((3, n))
-    H[:, 3:6] = gain @ C_nb
-    H[:, 6:9] = gain @ (C_nb @ skew(v_n) + lever_skew @ C_nb @ skew(w_ie))
-    H[:, 12:15] = gain @ lever_skew
-    if i_scale >= 0:
-        H[:, i_scale] = gain @ u / scale
-    if i_mis >= 0:
-        H[:, i_mis : i_mis + 3] = scale * skew(u)
-    predicted = gain @ u
-    if i_bias >= 0:
-        predicted = predicted + nominal[i_bias : i_bias + 3]
-        for a in range(3):
-            H[a, i_bias + a] = 1.0
-    return z - predicted, H
+    nu = np.empty(3)
+    for i in range(3):
+        for c in range(9):
+            acc = G[i, 0] * D[0, c] + G[i, 1] * D[1, c] + G[i, 2] * D[2, c]
+            H[i, 3 + c if c < 6 else 6 + c] = acc
+        predicted = G[i, 0] * u[0] + G[i, 1] * u[1] + G[i, 2] * u[2]
+        if i_scale >= 0:
+            H[i, i_scale] = predicted / scale
+        if i_bias >= 0:
+            predicted += nominal[i_bias + i]
+            H[i, i_bias + i] = 1.0
+        nu[i] = z[i] - predicted
+    if i_mis >= 0:  # (1 + k) [u x]
+        H[0, i_mis + 1], H[0, i_mis + 2] = -scale * u[2], scale * u[1]
+        H[1, i_mis], H[1, i_mis + 2] = scale * u[2], -scale * u[0]
+        H[2, i_mis], H[2, i_mis + 1] = -scale * u[1], scale * u[0]
+    return nu, H

@@ -27,7 +27,6 @@ from navfusion.aiding.model_velocity import _through_water
 from navfusion.earth import E2, radii_of_curvature
 from navfusion.filter.eskf import compress_measurement
 from navfusion.filter.states import current_at
-from navfusion.rotation import skew
 
 
 @njit(cache=True)
@@ -76,7 +75,7 @@ def measure(kind, start, count, items, params, layout_idx, augmented, top, thick
         if z @ z > params[4] ** 2:
             return _refused(OUT_OF_RANGE, n)
         lever = params[:3].copy()
-        nu, H = _bottom_track(z, x_nav, nominal, omega_ib_b, lever, skew(lever), n,
+        nu, H = _bottom_track(z, x_nav, nominal, omega_ib_b, lever, n,
                               layout_idx[1], layout_idx[2], layout_idx[3])  # fmt: skip
         return _done(nu, H, np.eye(3) * params[3])
     if kind == DEPTH:

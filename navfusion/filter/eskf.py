@@ -19,7 +19,12 @@ from navfusion.rotation import quat_multiply, quat_normalize, rotvec_to_quat
 MAX_SUBSTEP = 1.0  # s: longer intervals are split so the series below stays short
 MIN_TERMS = 4  # the longest chain of F (position <- gyro bias) has length 3
 MAX_TERMS = 20
-TOLERANCE = 1e-17
+# the discretization series stops when a term moves no entry of Phi by more than
+# PHI_TOLERANCE and no entry of Qd by more than QD_TOLERANCE of its variances' geometric mean
+PHI_TOLERANCE = 1e-15
+QD_TOLERANCE = 1e-13
+# a Gram pivot below this fraction of its diagonal is a dependent column (compress_measurement)
+GRAM_RANK_TOLERANCE = 1e-10
 # the members of the smoother's store tuple (navfusion.filter.forward.SmootherStore.arrays)
 SLOT, NEXT_SLOT, T_STORE, P_STORE, P_ROW, U_STORE, U_END, CHECKPOINT_AT, CURSOR = range(9)
 
@@ -45,17 +50,6 @@ def _sparse_entries(A: np.ndarray):
 
 
 @njit(cache=True)
-def _negligible(term: np.ndarray, M: np.ndarray, coef: float, Qd: np.ndarray) -> bool:
-    n = term.shape[0]
-    sd = np.sqrt(np.abs(np.diag(Qd)))
-    for i in range(n):
-        for c in range(n):
-            if abs(term[i, c]) > TOLERANCE or abs(coef * M[i, c]) > TOLERANCE * sd[i] * sd[c]:
-                return False
-    return True
-
-
-@njit(cache=True)
 def _series(F: np.ndarray, q: np.ndarray, dt: float):
     """Phi = exp(F dt) and Qd = int_0^dt exp(F s) Q exp(F s)^T ds by their Taylor series.
 
@@ -65,45 +59,61 @@ def _series(F: np.ndarray, q: np.ndarray, dt: float):
     chain of near-integrators (position <- velocity <- attitude <- gyro bias) whose
     other couplings are Earth, Schuler and 1/tau rates of at most 1e-2 /s, so the terms
     fall fast; the series stops when a term changes no entry of Phi by more than
-    TOLERANCE and no entry of Qd by more than TOLERANCE times the geometric mean of its
-    two variances. F is sparse, so each product touches only its non-zeros.
+    PHI_TOLERANCE and no entry of Qd by more than QD_TOLERANCE times the geometric mean
+    of its two variances (a few units of rounding: 6 terms at the 0.2 s interval). F is
+    sparse, so each product touches only its non-zeros; M and Qd are symmetric, so only
+    their upper triangles are summed.
     """
     n = F.shape[0]
     rows, cols, vals = _sparse_entries(F)
+    nnz = rows.shape[0]
     Phi = np.eye(n)
     term = np.eye(n)
     nxt = np.empty((n, n))
     Qd = np.zeros((n, n))
     M = np.zeros((n, n))
     FM = np.empty((n, n))
+    sd = np.empty(n)
     for i in range(n):
         M[i, i] = q[i]
         Qd[i, i] = q[i] * dt
     coef = dt
     for k in range(1, MAX_TERMS + 1):
-        # term <- (F dt / k) @ term: F commutes with its powers; rows stay contiguous
+        # term <- (F dt / k) @ term and FM <- F M, over F's non-zeros; rows contiguous
         nxt[:, :] = 0.0
-        for e in range(rows.shape[0]):
-            a = vals[e] * dt / k
-            i, j = rows[e], cols[e]
+        FM[:, :] = 0.0
+        s = dt / k
+        for e in range(nnz):
+            i, j, f = rows[e], cols[e], vals[e]
+            a = f * s
             for c in range(n):
                 nxt[i, c] += a * term[j, c]
-        term, nxt = nxt, term
-        # M <- F M + (F M)^T
-        FM[:, :] = 0.0
-        for e in range(rows.shape[0]):
-            i, j, f = rows[e], cols[e], vals[e]
-            for c in range(n):
                 FM[i, c] += f * M[j, c]
+        term, nxt = nxt, term
         coef *= dt / (k + 1)
+        done = k >= MIN_TERMS
         for i in range(n):
             for c in range(n):
-                M[i, c] = FM[i, c] + FM[c, i]
-                Phi[i, c] += term[i, c]
-                Qd[i, c] += coef * M[i, c]
-        if k >= MIN_TERMS and _negligible(term, M, coef, Qd):
+                t_ic = term[i, c]
+                Phi[i, c] += t_ic
+                if done and abs(t_ic) > PHI_TOLERANCE:
+                    done = False
+        for i in range(n):
+            sd[i] = np.sqrt(abs(Qd[i, i]))
+        for i in range(n):  # M <- F M + (F M)^T, upper triangle, then mirrored
+            for c in range(i, n):
+                m_ic = FM[i, c] + FM[c, i]
+                M[i, c] = m_ic
+                M[c, i] = m_ic
+                Qd[i, c] += coef * m_ic
+                if done and abs(coef * m_ic) > QD_TOLERANCE * sd[i] * sd[c]:
+                    done = False
+        if done:
             break
-    return Phi, 0.5 * (Qd + Qd.T)
+    for i in range(n):
+        for c in range(i):
+            Qd[i, c] = Qd[c, i]
+    return Phi, Qd
 
 
 @njit(cache=True)
@@ -115,6 +125,8 @@ def discretize(F: np.ndarray, q: np.ndarray, dt: float):
     """
     m = max(1, int(np.ceil(dt / MAX_SUBSTEP)))
     Phi_s, Qd_s = _series(F, q, dt / m)
+    if m == 1:
+        return Phi_s, Qd_s
     Phi = Phi_s.copy()
     Qd = Qd_s.copy()
     for _ in range(m - 1):
@@ -188,17 +200,15 @@ def transition_product(Phi_c: np.ndarray, d: np.ndarray, M: np.ndarray) -> np.nd
 
 @njit(cache=True)
 def _live_columns(H: np.ndarray) -> np.ndarray:
-    """The columns of H holding a non-zero: an aid's Jacobian touches a few states."""
+    """The columns of H holding a non-zero: an aid's Jacobian touches a few states
+    (scanned row by row, in memory order)."""
     m, n = H.shape
-    cols = np.empty(n, np.int64)
-    c = 0
-    for j in range(n):
-        for i in range(m):
+    live = np.zeros(n, np.bool_)
+    for i in range(m):
+        for j in range(n):
             if H[i, j] != 0.0:
-                cols[c] = j
-                c += 1
-                break
-    return cols[:c]
+                live[j] = True
+    return np.flatnonzero(live)
 
 
 @njit(cache=True)
@@ -249,19 +259,27 @@ def innovation_covariance(P: np.ndarray, H: np.ndarray, R: np.ndarray):
     n = P.shape[0]
     m = H.shape[0]
     cols = _live_columns(H)
+    c = cols.shape[0]
+    Hg = np.empty((m, c))  # the live columns, gathered contiguous
+    for a in range(m):
+        for k in range(c):
+            Hg[a, k] = H[a, cols[k]]
     PHt = np.empty((n, m))
+    p = np.empty(c)
     for i in range(n):
+        for k in range(c):
+            p[k] = P[i, cols[k]]
         for a in range(m):
             acc = 0.0
-            for j in cols:
-                acc += P[i, j] * H[a, j]
+            for k in range(c):
+                acc += p[k] * Hg[a, k]
             PHt[i, a] = acc
     S = np.empty((m, m))
     for a in range(m):
         for b in range(m):
             acc = R[a, b]
-            for j in cols:
-                acc += H[a, j] * PHt[j, b]
+            for k in range(c):
+                acc += Hg[a, k] * PHt[cols[k], b]
             S[a, b] = acc
     return 0.5 * (S + S.T), PHt
 
@@ -279,14 +297,17 @@ def normalized_innovation_squared(nu: np.ndarray, S: np.ndarray) -> float:
 @njit(cache=True)
 def compress_measurement(nu: np.ndarray, H: np.ndarray, variance: np.ndarray):
     """A tall measurement with independent noises (variances ``variance``) reduced to as
-    many rows as H has live columns.
+    many rows as the rank of H on the columns it touches.
 
-    Whitened (z = R^-1/2 nu, A = R^-1/2 H) and factored A = Q1 R1 on the columns H
-    touches, the update from (Q1^T z, R1, I) equals the update from (nu, H, R): both
-    give the same H^T R^-1 H and H^T R^-1 nu (measurement compression, e.g. an ADCP
-    ensemble of 60 rows seeing 15 states). The part of z outside the range of A is
-    state-independent: NIS = NIS(compressed) + |z|^2 - |Q1^T z|^2 exactly, returned as
-    ``residual`` so the gate keeps the full measurement's dof.
+    Whitened (z = R^-1/2 nu, A = R^-1/2 H on the live columns), the information
+    G = A^T A and b = A^T z are factored G = L L^T (semidefinite Cholesky, _gram_factor);
+    the update from (L^-1 b, L^T, I) equals the update from (nu, H, R): both give the
+    same H^T R^-1 H and H^T R^-1 nu (measurement compression, e.g. an ADCP ensemble of
+    60 rows seeing 15 states). Columns H holds in a fixed combination of others (the
+    ADCP sees the vehicle's velocity only against the current's) add no row. The part of
+    z outside the range of A is state-independent: NIS = NIS(compressed) + |z|^2 - |L^-1 b|^2
+    exactly, returned as ``residual`` so the gate keeps the full measurement's dof.
+    Forming G costs m c^2 / 2 where a QR of A costs 2 m c^2 and more to form Q^T z.
     Returns (nu_c, H_c, R_c, residual); (nu, H, R, 0) when nothing is gained.
     """
     m, n = H.shape
@@ -294,21 +315,59 @@ def compress_measurement(nu: np.ndarray, H: np.ndarray, variance: np.ndarray):
     c = cols.shape[0]
     if c >= m:
         return nu, H, np.diag(variance), 0.0
-    A = np.empty((m, c))
+    At = np.empty((c, m))  # A^T: whitened live columns, rows contiguous for the products
     z = np.empty(m)
     for i in range(m):
         w = 1.0 / np.sqrt(variance[i])
         z[i] = nu[i] * w
         for a in range(c):
-            A[i, a] = H[i, cols[a]] * w
-    Q, R1 = np.linalg.qr(A)
-    z_c = np.ascontiguousarray(Q.T) @ z
-    H_c = np.zeros((c, n))
-    for a in range(c):
-        for b in range(c):
-            H_c[a, cols[b]] = R1[a, b]
-    residual = max(float(z @ z - z_c @ z_c), 0.0)
-    return z_c, H_c, np.eye(c), residual
+            At[a, i] = H[i, cols[a]] * w
+    G = At @ np.ascontiguousarray(At.T)
+    b = At @ z
+    zz = float(z @ z)
+    L, rank = _gram_factor(G)
+    H_c = np.zeros((rank, n))
+    z_c = np.empty(rank)
+    y = np.zeros(c)
+    r = 0
+    for j in range(c):  # L y = b by forward substitution over the kept pivots
+        if L[j, j] == 0.0:
+            continue
+        acc = b[j]
+        for k in range(j):
+            acc -= L[j, k] * y[k]
+        y[j] = acc / L[j, j]
+        z_c[r] = y[j]
+        for a in range(j, c):
+            H_c[r, cols[a]] = L[a, j]
+        r += 1
+    residual = max(zz - float(z_c @ z_c), 0.0)
+    return z_c, H_c, np.eye(rank), residual
+
+
+@njit(cache=True)
+def _gram_factor(G: np.ndarray):
+    """Lower-triangular L with L L^T = G for the symmetric positive-semidefinite G (upper
+    triangle read), and its rank: a pivot that falls below GRAM_RANK_TOLERANCE of its
+    diagonal belongs to a column in the span of those before it and leaves a zero column
+    (semidefinite Cholesky, Higham 2002, section 10.3, without pivoting)."""
+    c = G.shape[0]
+    L = np.zeros((c, c))
+    rank = 0
+    for j in range(c):
+        d = G[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > GRAM_RANK_TOLERANCE * G[j, j]:
+            continue
+        L[j, j] = np.sqrt(d)
+        rank += 1
+        for i in range(j + 1, c):
+            acc = G[j, i]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    return L, rank
 
 
 @njit(cache=True)
@@ -322,23 +381,27 @@ def joseph_update(
     same matrix without n x n x n products, O(n^2 m) on the upper triangle, mirrored.
     """
     n, m = PHt.shape
-    K = np.ascontiguousarray(_cholesky_solve(S, np.ascontiguousarray(PHt.T)).T)
-    KS = np.zeros((n, m))
-    for i in range(n):
+    HP = np.ascontiguousarray(PHt.T)  # (m, n): rows contiguous for the sweep below
+    Kt = _cholesky_solve(S, HP)  # K^T = S^-1 H P
+    KSt = np.zeros((m, n))  # (K S)^T = S K^T
+    for a in range(m):
+        for b in range(m):
+            s_ab = S[a, b]
+            for j in range(n):
+                KSt[a, j] += s_ab * Kt[b, j]
+    for i in range(n):  # upper triangle, one contiguous sweep per row and dimension
         for a in range(m):
-            for b in range(m):
-                KS[i, a] += K[i, b] * S[b, a]
+            alpha = KSt[a, i] - HP[a, i]
+            beta = Kt[a, i]
+            for j in range(i, n):
+                P[i, j] += alpha * Kt[a, j] - beta * HP[a, j]
     for i in range(n):
-        for j in range(i, n):
-            acc = P[i, j]
-            for a in range(m):
-                acc += (KS[i, a] - PHt[i, a]) * K[j, a] - K[i, a] * PHt[j, a]
-            P[i, j] = acc
-            P[j, i] = acc
+        for j in range(i):
+            P[i, j] = P[j, i]
     dx = np.zeros(n)
-    for i in range(n):
-        for a in range(m):
-            dx[i] += K[i, a] * nu[a]
+    for a in range(m):
+        for i in range(n):
+            dx[i] += Kt[a, i] * nu[a]
     return dx
 
 

@@ -182,6 +182,28 @@ def grid_args(grid: ProfileGrid | None) -> tuple[float, float]:
 
 
 @njit(cache=True)
+def current_terms(nominal: np.ndarray, augmented: np.ndarray, top: float, thickness: float,
+                  depth: float):  # fmt: skip
+    """current_at without arrays, for kernels that call it per ADCP bin: (c_n, c_e, c_d,
+    dc_n/dd, dc_e/dd, k0, f), k0 the first of the four layer columns (north, east of the
+    layer above, then of the one below; -1 without layers) and f the lower one's weight."""
+    c_n = c_e = c_d = 0.0
+    dn = de = 0.0
+    i_cur, i_prof, n_layers = augmented[2], augmented[3], augmented[4]
+    k0, f = -1, 0.0
+    if i_cur >= 0:
+        c_n, c_e, c_d = nominal[i_cur], nominal[i_cur + 1], nominal[i_cur + 2]
+    if i_prof >= 0:
+        j0, f, dw = layer_weight(depth, top, thickness, n_layers)
+        k0 = i_prof + 2 * j0
+        c_n += (1.0 - f) * nominal[k0] + f * nominal[k0 + 2]
+        c_e += (1.0 - f) * nominal[k0 + 1] + f * nominal[k0 + 3]
+        dn = dw * (nominal[k0 + 2] - nominal[k0])
+        de = dw * (nominal[k0 + 3] - nominal[k0 + 1])
+    return c_n, c_e, c_d, dn, de, k0, f
+
+
+@njit(cache=True)
 def current_at(nominal: np.ndarray, augmented: np.ndarray, top: float, thickness: float,
                depth: float, J: np.ndarray):  # fmt: skip
     """Water current in NED at one depth from the estimated states, and its Jacobian.
@@ -190,26 +212,19 @@ def current_at(nominal: np.ndarray, augmented: np.ndarray, top: float, thickness
     that varies fast) plus the profile layers linearly interpolated (layer_weight; the part
     that varies with depth), each only when declared (``augmented`` is
     StateLayout.augmented; ``top``, ``thickness`` the grid's). Writes dc/d(dx) into the
-    current and layer columns of J (3, n), which the caller zeroes, and returns c (3,)
-    and dc/d(depth) (3,).
+    current and layer columns of J (3, n), which the caller zeroes, and returns c (3,) and
+    dc/d(depth) (3,) (current_terms).
     """
-    c = np.zeros(3)
-    dc_dd = np.zeros(3)
-    i_cur, i_prof, n_layers = augmented[2], augmented[3], augmented[4]
+    c_n, c_e, c_d, dn, de, k0, f = current_terms(nominal, augmented, top, thickness, depth)
+    i_cur = augmented[2]
     if i_cur >= 0:
         for a in range(3):
-            c[a] = nominal[i_cur + a]
             J[a, i_cur + a] = 1.0
-    if i_prof >= 0:
-        j0, f, dw = layer_weight(depth, top, thickness, n_layers)
-        k0 = i_prof + 2 * j0
+    if k0 >= 0:
         for a in range(2):
-            lo, hi = nominal[k0 + a], nominal[k0 + 2 + a]
-            c[a] += (1.0 - f) * lo + f * hi
-            dc_dd[a] = dw * (hi - lo)
             J[a, k0 + a] = 1.0 - f
             J[a, k0 + 2 + a] = f
-    return c, dc_dd
+    return np.array([c_n, c_e, c_d]), np.array([dn, de, 0.0])
 
 
 def vehicle_current(layout: StateLayout, grid: ProfileGrid | None, nominal: np.ndarray,
