@@ -154,13 +154,12 @@ def test_blockwise_propagation_equals_dense_van_loan(tau_layers):
         np.testing.assert_allclose(d[layers.start - 15 :], np.exp(-dt / tau_layers))
 
 
-def test_compressed_measurement_gives_the_same_update_and_nis():
-    rng = np.random.default_rng(5)
-    n, m = 30, 45
+def _compressed_rows(rng, H):
+    """Rows of the compressed measurement for a random P, R and nu, after checking that
+    its update and NIS are those of the full measurement."""
+    n, m = H.shape[1], H.shape[0]
     A = rng.normal(size=(n, n))
     P = A @ A.T + np.eye(n)
-    H = np.zeros((m, n))
-    H[:, [3, 4, 5, 6, 7, 8, 20, 21, 22]] = rng.normal(size=(m, 9))  # 9 live columns
     R = np.diag(rng.uniform(0.01, 0.05, m))
     nu = rng.normal(size=m)
     S, PHt = innovation_covariance(P, H, R)
@@ -168,36 +167,29 @@ def test_compressed_measurement_gives_the_same_update_and_nis():
     P_full = P.copy()
     dx = joseph_update(P_full, H, R, nu, S, PHt)
     nu_c, H_c, R_c, residual = compress_measurement(nu, H, np.diag(R).copy())
-    assert len(nu_c) == 9
     S_c, PHt_c = innovation_covariance(P, H_c, R_c)
     assert normalized_innovation_squared(nu_c, S_c) + residual == pytest.approx(nis, rel=1e-9)
     P_c = P.copy()
     np.testing.assert_allclose(joseph_update(P_c, H_c, R_c, nu_c, S_c, PHt_c), dx, atol=1e-10)
     np.testing.assert_allclose(P_c, P_full, atol=1e-10)
+    return len(nu_c)
+
+
+def test_compressed_measurement_gives_the_same_update_and_nis():
+    rng = np.random.default_rng(5)
+    H = np.zeros((45, 30))
+    H[:, [3, 4, 5, 6, 7, 8, 20, 21, 22]] = rng.normal(size=(45, 9))  # 9 live columns
+    assert _compressed_rows(rng, H) == 9
     H[:, :20] = 1.0  # as many live columns as rows: nothing to gain, left alone
-    assert len(compress_measurement(nu[:20], H[:20], np.diag(R)[:20].copy())[0]) == 20
+    nu, variance = rng.normal(size=20), np.full(20, 0.01)
+    assert len(compress_measurement(nu, H[:20], variance)[0]) == 20
 
 
 def test_compression_drops_dependent_columns_and_keeps_the_update():
     """Columns in a fixed combination of others (the ADCP's velocity against the
     current's) give no row; the update and the NIS are those of the full measurement."""
     rng = np.random.default_rng(8)
-    n, m = 24, 60
-    A = rng.normal(size=(n, n))
-    P = A @ A.T + np.eye(n)
-    H = np.zeros((m, n))
-    H[:, [3, 4, 5, 9, 10, 17]] = rng.normal(size=(m, 6))
+    H = np.zeros((60, 24))
+    H[:, [3, 4, 5, 9, 10, 17]] = rng.normal(size=(60, 6))
     H[:, [18, 19, 20]] = -H[:, [3, 4, 5]]  # dependent: 9 live columns, rank 6
-    R = np.diag(rng.uniform(0.01, 0.05, m))
-    nu = rng.normal(size=m)
-    S, PHt = innovation_covariance(P, H, R)
-    nis = normalized_innovation_squared(nu, S)
-    P_full = P.copy()
-    dx = joseph_update(P_full, H, R, nu, S, PHt)
-    nu_c, H_c, R_c, residual = compress_measurement(nu, H, np.diag(R).copy())
-    assert len(nu_c) == 6
-    S_c, PHt_c = innovation_covariance(P, H_c, R_c)
-    assert normalized_innovation_squared(nu_c, S_c) + residual == pytest.approx(nis, rel=1e-9)
-    P_c = P.copy()
-    np.testing.assert_allclose(joseph_update(P_c, H_c, R_c, nu_c, S_c, PHt_c), dx, atol=1e-10)
-    np.testing.assert_allclose(P_c, P_full, atol=1e-10)
+    assert _compressed_rows(rng, H) == 6
