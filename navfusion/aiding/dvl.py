@@ -60,22 +60,20 @@ def _bottom_track(z, x_nav, nominal, omega_ib_b, lever_b, n, i_scale, i_mis, i_b
     D = np.zeros((3, 9))
     u = np.empty(3)
     e = np.empty(3)  # omega_eb_b
+    Cw = np.empty((3, 3))  # C_bn^T [w x]
     for i in range(3):
         a0, a1, a2 = C_bn[0, i], C_bn[1, i], C_bn[2, i]  # row i of C_bn^T
         D[i, 0], D[i, 1], D[i, 2] = a0, a1, a2
         D[i, 3] = a1 * v2 - a2 * v1  # row i of C_bn^T [v x]
         D[i, 4] = a2 * v0 - a0 * v2
         D[i, 5] = a0 * v1 - a1 * v0
+        Cw[i, 0], Cw[i, 1], Cw[i, 2] = a1 * w2 - a2 * w1, a2 * w0 - a0 * w2, a0 * w1 - a1 * w0
         u[i] = a0 * v0 + a1 * v1 + a2 * v2
         e[i] = omega_ib_b[i] - (a0 * w0 + a1 * w1 + a2 * w2)
     u[0] += e[1] * l2 - e[2] * l1
     u[1] += e[2] * l0 - e[0] * l2
     u[2] += e[0] * l1 - e[1] * l0
-    # [l x] C_bn^T [w x]: row i of [l x] times the rows of C_bn^T [w x]
-    Cw = np.empty((3, 3))
-    for i in range(3):
-        a0, a1, a2 = C_bn[0, i], C_bn[1, i], C_bn[2, i]
-        Cw[i, 0], Cw[i, 1], Cw[i, 2] = a1 * w2 - a2 * w1, a2 * w0 - a0 * w2, a0 * w1 - a1 * w0
+    # [l x] C_bn^T [w x]: row i of [l x] times the rows of Cw
     for c in range(3):
         D[0, 3 + c] += -l2 * Cw[1, c] + l1 * Cw[2, c]
         D[1, 3 + c] += l2 * Cw[0, c] - l0 * Cw[2, c]

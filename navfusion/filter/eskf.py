@@ -307,7 +307,8 @@ def compress_measurement(nu: np.ndarray, H: np.ndarray, variance: np.ndarray):
     ADCP sees the vehicle's velocity only against the current's) add no row. The part of
     z outside the range of A is state-independent: NIS = NIS(compressed) + |z|^2 - |L^-1 b|^2
     exactly, returned as ``residual`` so the gate keeps the full measurement's dof.
-    Forming G costs m c^2 / 2 where a QR of A costs 2 m c^2 and more to form Q^T z.
+    One matrix product and a c x c factorization, where a QR also formed the m x c Q
+    for Q^T z.
     Returns (nu_c, H_c, R_c, residual); (nu, H, R, 0) when nothing is gained.
     """
     m, n = H.shape

@@ -185,8 +185,9 @@ def grid_args(grid: ProfileGrid | None) -> tuple[float, float]:
 def current_terms(nominal: np.ndarray, augmented: np.ndarray, top: float, thickness: float,
                   depth: float):  # fmt: skip
     """current_at without arrays, for kernels that call it per ADCP bin: (c_n, c_e, c_d,
-    dc_n/dd, dc_e/dd, k0, f), k0 the first of the four layer columns (north, east of the
-    layer above, then of the one below; -1 without layers) and f the lower one's weight."""
+    dc_n/dd, dc_e/dd, k0, f), k0 the first of the four layer columns (north and east of
+    layer j0 of layer_weight, then of layer j0 + 1; -1 without layers) and f the weight
+    of layer j0 + 1 (1 - f of layer j0)."""
     c_n = c_e = c_d = 0.0
     dn = de = 0.0
     i_cur, i_prof, n_layers = augmented[2], augmented[3], augmented[4]
