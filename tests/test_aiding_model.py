@@ -25,9 +25,10 @@ def _state():
 
 
 def _numeric(aid, x, nominal):
-    out = np.zeros((aid.dof, LAYOUT.n))
-    for j in range(LAYOUT.n):
-        e = np.zeros(LAYOUT.n)
+    n = len(nominal)
+    out = np.zeros((aid.dof, n))
+    for j in range(n):
+        e = np.zeros(n)
         e[j] = 1e-5
         nus = []
         for s in (1.0, -1.0):
@@ -57,6 +58,26 @@ def test_model_velocity_jacobian_matches_numerical_derivative():
     np.testing.assert_allclose(H, _numeric(aid, x, nominal), atol=1e-6)
     assert np.abs(H[:, LAYOUT.current_profile :]).max() > 0.1
     np.testing.assert_allclose(R, np.eye(3) * 0.03**2)
+
+
+def test_model_velocity_with_its_error_state():
+    """z = C_bn^T (v_n - c) + b with the model's error b (states.model_bias): the
+    prediction carries the estimate of b, the Jacobian an identity on its columns."""
+    layout = StateLayout.build(True, True, current=True, depth_bias=True, n_layers=4,
+                               model_bias=True)  # fmt: skip
+    x, base = _state()
+    nominal = np.zeros(layout.n)
+    nominal[: LAYOUT.n - 8] = base[: LAYOUT.n - 8]
+    nominal[layout.current_profile :] = base[LAYOUT.current_profile :]
+    b = np.array([0.02, -0.01, 0.005])
+    nominal[layout.model_bias : layout.model_bias + 3] = b
+    C_nb = quat_to_dcm(x[6:10]).T
+    nu_r = C_nb @ (x[3:6] - _current(base, 27.0)) + b
+    aid = ModelVelocityAid([0.0], nu_r[None, :], 0.03, 0.0, layout, GRID)
+    nu, H, _ = aid.compute(0, 0.0, x, nominal, np.zeros(3))
+    np.testing.assert_allclose(nu, 0.0, atol=1e-12)
+    np.testing.assert_allclose(H[:, layout.model_bias : layout.model_bias + 3], np.eye(3))
+    np.testing.assert_allclose(H, _numeric(aid, x, nominal), atol=1e-6)
 
 
 def test_current_fix_jacobian_matches_numerical_derivative():

@@ -105,3 +105,14 @@ def test_system_matrix_augmented_states():
     q = noise_density(layout.n, 1e-4, 1e-3, 1e-4, 1e-7, 0.1, aug, TAU)
     np.testing.assert_allclose(q[19:22], 2 * 0.1**2 / TAU[2])
     assert np.all(q[15:19] == 0.0)
+
+
+def test_system_matrix_model_bias_is_its_own_gauss_markov_process():
+    layout = StateLayout.build(False, False, current=True, model_bias=True)
+    assert layout.model_bias == 18 and layout.names[18:] == [f"model_bias_{a}" for a in "xyz"]
+    tau = np.array([*TAU[:4], 3.0])
+    F = np.zeros((layout.n, layout.n))
+    x = state_from(0.5, 0.1, 0.0, np.zeros(3), 0.0, 0.0, 0.0)
+    system_matrix(F, x, np.array([0, 0, -9.8]), np.zeros(3), layout.augmented, tau)
+    np.testing.assert_allclose(F[18:21, 18:21], -np.eye(3) / 3.0)
+    assert np.all(F[18:21, :18] == 0.0) and np.all(F[:18, 18:21] == 0.0)

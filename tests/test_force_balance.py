@@ -40,11 +40,13 @@ def _f_u(params, u, inputs_row):
     return out[0]
 
 
-def _balance(params, inputs, du_dt, dv_dt=0.0, sway_ratio=0.0, v0=0.0):
+def _balance(params, inputs, du_dt, dv_dt=0.0, sway_ratio=0.0, v0=0.0, dw_dt=0.0,
+             heave_ratio=0.0):  # fmt: skip
     n = len(inputs)
     t = 0.1 * np.arange(n)
     return force_balance(params, t, inputs, np.full(n, 1.5), np.full(n, v0), np.zeros(n),
-                         np.full(n, du_dt), np.full(n, dv_dt), 0.99, sway_ratio)  # fmt: skip
+                         np.full(n, du_dt), np.full(n, dv_dt), np.full(n, dw_dt), 0.99,
+                         sway_ratio, heave_ratio)  # fmt: skip
 
 
 def test_surge_root_is_the_trim_in_steady_flight_and_balances_an_acceleration():
@@ -68,9 +70,10 @@ def test_water_forced_sway_follows_the_water_partly():
     the calm-water one."""
     params = load_params("gavia-3dof")
     rows = stack_inputs(*(np.full(50, x) for x in (700.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
-    _, v_calm = _balance(params, rows, 0.0, dv_dt=0.02, sway_ratio=0.0, v0=0.0)
+    _, v_calm, _ = _balance(params, rows, 0.0, dv_dt=0.02, sway_ratio=0.0, v0=0.0)
     np.testing.assert_allclose(v_calm, 0.0)
-    _, v = _balance(params, rows, 0.0, dv_dt=0.02, sway_ratio=0.55, v0=0.0)
+    _, v, w = _balance(params, rows, 0.0, dv_dt=0.02, sway_ratio=0.55, v0=0.0)
+    np.testing.assert_array_equal(w, 0.0)  # no heave_ratio: heave stays calm-water
     # first step: dv_r/dt = (f_v(0) - k dv/dt) / (1 - k) with f_v(0) = 0
     assert v[1] == pytest.approx(-0.1 * 0.55 * 0.02 / 0.45)
     assert np.all(np.diff(v) < 0)
@@ -80,8 +83,28 @@ def test_water_forced_sway_follows_the_water_partly():
     dv_dt[20] = np.nan
     t = 0.1 * np.arange(n)
     zeros = np.zeros(n)
-    _, v = force_balance(params, t, rows, np.full(n, 1.5), zeros, zeros, zeros, dv_dt, 0.99, 0.55)
+    _, v, _ = force_balance(params, t, rows, np.full(n, 1.5), zeros, zeros, zeros, dv_dt,
+                            zeros, 0.99, 0.55)  # fmt: skip
     assert np.isfinite(v).all() and v[21] == 0.0 and v[22] < 0.0
+
+
+def test_water_forced_heave_integrates_its_own_row():
+    """The heave row of the same balance: from the calm-water heave, dw_r/dt =
+    (f_w(nu_r) - k dw/dt) / (1 - k), with f_w at the first step taken from eq. (8)."""
+    params = load_params("gavia-3dof")
+    rows = stack_inputs(*(np.full(50, x) for x in (700.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
+    alpha, beta, gamma = params.coefficients
+    acc = np.zeros(3)
+    u = _balance(params, rows, 0.0)[0][0]
+    acceleration(params.kind_code, alpha, beta, gamma, params.thrust_gain,
+                 np.array([u, 0.0, 0.0]), rows[0], np.zeros(len(alpha)), np.zeros(len(beta)),
+                 np.zeros(len(gamma)), acc)  # fmt: skip
+    _, _, w = _balance(params, rows, 0.0, dw_dt=-0.03, heave_ratio=0.55)
+    assert w[1] == pytest.approx(0.1 * (acc[2] + 0.55 * 0.03) / 0.45)
+    # the hull, carried upwards (dw/dt < 0 over ground) by water that accelerates faster,
+    # lags it: w_r grows positive (down through the water) until the damping balances it
+    assert w[-1] > w[1] > 0.0
+    assert np.all(np.isfinite(w))
 
 
 def test_kinematic_acceleration_removes_gravity_and_rotation():
@@ -94,19 +117,23 @@ def test_kinematic_acceleration_removes_gravity_and_rotation():
     # at constant velocity over ground the accelerometer reads rotation and gravity only
     f_x = g * np.sin(pitch) + q * w - r * v
     f_y = -g * np.sin(roll) * np.cos(pitch) + r * u - p * w
-    f_b = np.column_stack([f_x, f_y, np.zeros(3)])
-    du, dv = kinematic_acceleration(f_b, roll, pitch, g, v_b, omega_b)
-    np.testing.assert_allclose(du, 0.0, atol=1e-12)
-    np.testing.assert_allclose(dv, 0.0, atol=1e-12)
-    du, dv = kinematic_acceleration(f_b + [0.1, -0.2, 0.0], roll, pitch, g, v_b, omega_b)
-    np.testing.assert_allclose(du, 0.1)
-    np.testing.assert_allclose(dv, -0.2)
+    f_z = -g * np.cos(roll) * np.cos(pitch) + p * v - q * u
+    f_b = np.column_stack([f_x, f_y, f_z])
+    for rate in kinematic_acceleration(f_b, roll, pitch, g, v_b, omega_b):
+        np.testing.assert_allclose(rate, 0.0, atol=1e-12)
+    rates = kinematic_acceleration(f_b + [0.1, -0.2, 0.05], roll, pitch, g, v_b, omega_b)
+    for rate, expected in zip(rates, (0.1, -0.2, 0.05), strict=True):
+        np.testing.assert_allclose(rate, expected)
 
 
-def test_surge_choice_is_validated():
+def test_surge_and_heave_choices_are_validated():
     with pytest.raises(MissionError, match="surge"):
         parse_filter({"description": "x", "aiding": {"model_velocity": {"surge": "tow"}}},
                      "f.toml")  # fmt: skip
+    with pytest.raises(MissionError, match="needs surge"):
+        parse_filter(
+            {"description": "x", "aiding": {"model_velocity": {"heave": "force_balance"}}}, "f.toml"
+        )
 
 
 def test_force_balance_follows_accelerating_water():
@@ -119,7 +146,7 @@ def test_force_balance_follows_accelerating_water():
     c = full.aiding.model_velocity
     # Gavia: 70 kg, m - X_udot = 70.746 kg, m - Y_vdot of its 2.7 x 0.2 m spheroid 126.5 kg
     ratios = _mass_ratios(mission, full, vehicle_params(mission, full))
-    assert ratios == pytest.approx((70.0 / 70.746, 70.0 / 126.51), rel=1e-4)
+    assert ratios == pytest.approx((70.0 / 70.746, 70.0 / 126.51, 70.0 / 126.51), rel=1e-4)
     surge = {}
     for mode in ("calm_water", "force_balance"):
         config = full.model_copy(update={"aiding": full.aiding.model_copy(

@@ -133,8 +133,11 @@ def _model_velocity(mission, config, layout):
         params, _, _ = rls_params(params, inputs, dvl, mission.get("adcp"), c.forgetting)
     balance = None
     if c.surge == "force_balance":
-        du_dt, dv_dt = _kinematics(mission, config, imu, gyro, accel, inputs)
-        balance = (du_dt, dv_dt, *_mass_ratios(mission, config, params), c.surge_sigma)
+        accelerations = _kinematics(mission, config, imu, gyro, accel, inputs)
+        surge_ratio, sway_ratio, heave_ratio = _mass_ratios(mission, config, params)
+        if c.heave != "force_balance":
+            heave_ratio = 0.0
+        balance = (*accelerations, surge_ratio, sway_ratio, heave_ratio, c.surge_sigma)
     return ModelVelocityAid.from_inputs(
         params, inputs, c.rate, balance, sigma=c.sigma,
         datum_height=mission.settings.datum.height, layout=layout, grid=config.profile_grid(),
@@ -142,7 +145,7 @@ def _model_velocity(mission, config, layout):
 
 
 def _kinematics(mission, config, imu, gyro, accel, inputs):
-    """Kinematic surge and sway accelerations on the model-input grid
+    """Kinematic surge, sway and heave accelerations on the model-input grid
     (force_balance.kinematic_acceleration), with attitude, position and velocity over
     ground from a forward pass of this filter with the calm-water surge: the INS's roll
     and pitch, good to 0.01 deg, where the navlog's are not."""
@@ -166,23 +169,26 @@ def _kinematics(mission, config, imu, gyro, accel, inputs):
     return kinematic_acceleration(f_b, roll, pitch, g_down, v_b, omega_b)
 
 
-def _mass_ratios(mission, config, params) -> tuple[float, float]:
-    """(m / m_x, m / m_y) of the force balance from the vehicle entry's [vehicle] table:
-    mass over the model's surge mass (1 without a mass: X_udot is about 1 % of m for a
-    slender hull), and mass over m - Y_vdot with Y_vdot from ``sway_mass`` if given, else
-    the prolate spheroid of its length and diameter (Fossen 2011 ch. 6, Lamb's k-factor);
-    0 (sway stays calm-water) without them."""
+def _mass_ratios(mission, config, params) -> tuple[float, float, float]:
+    """(m / m_x, m / m_y, m / m_z) of the force balance from the vehicle entry's [vehicle]
+    table: mass over the model's surge mass (1 without a mass: X_udot is about 1 % of m
+    for a slender hull), and mass over m - Y_vdot and m - Z_wdot from ``sway_mass`` and
+    ``heave_mass`` if given, else the prolate spheroid of its length and diameter
+    (Fossen 2011 ch. 6, Lamb's k-factor); 0 (that axis stays calm-water) without them."""
     vehicle = read_toml(entry_path("vehicles", _vehicle_entry(mission, config))).get("vehicle", {})
     mass = vehicle.get("mass")
     if not mass:
-        return 1.0, 0.0
-    sway_mass = vehicle.get("sway_mass")
-    if sway_mass is None and vehicle.get("length") and vehicle.get("diameter"):
+        return 1.0, 0.0, 0.0
+    masses = [vehicle.get("sway_mass"), vehicle.get("heave_mass")]
+    if None in masses and vehicle.get("length") and vehicle.get("diameter"):
         from navfusion.sim.vehicle import GaviaParams, spheroid_added_mass  # the hull's physics
 
         hull = GaviaParams(length=vehicle["length"], diameter=vehicle["diameter"], mass=mass)
-        sway_mass = mass - spheroid_added_mass(hull)["Y_vdot"]
-    return float(mass) / params.surge_mass, float(mass) / sway_mass if sway_mass else 0.0
+        added = spheroid_added_mass(hull)
+        masses = [m if m is not None else mass - added[key]
+                  for m, key in zip(masses, ("Y_vdot", "Z_wdot"), strict=True)]  # fmt: skip
+    return (float(mass) / params.surge_mass,
+            *(float(mass) / m if m else 0.0 for m in masses))  # fmt: skip
 
 
 @lru_cache(maxsize=8)

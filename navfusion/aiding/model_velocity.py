@@ -118,11 +118,12 @@ class ModelVelocityAid(Aid):
     @classmethod
     def from_inputs(cls, params: ThreeDofParams, inputs, rate: float, balance=None, **kwargs):
         """Run the calm-water model over the inputs and sample it at the multiples of
-        1/rate s inside them. ``balance`` = (du_dt, dv_dt, surge_ratio, sway_ratio,
-        surge_sigma) takes the surge from the force balance and the sway from the
-        water-forced model (navfusion.aiding.force_balance) with the kinematic
-        accelerations on the input grid, keeping the calm-water surge (and sigma) where
-        the balance has no root."""
+        1/rate s inside them. ``balance`` = (du_dt, dv_dt, dw_dt, surge_ratio,
+        sway_ratio, heave_ratio, surge_sigma) takes the surge from the force balance and
+        the sway and heave from the water-forced model (navfusion.aiding.force_balance;
+        a ratio of 0 keeps that axis calm-water) with the kinematic accelerations on the
+        input grid, keeping the calm-water surge (and sigma) where the balance has no
+        root."""
         u, v, w = simulate_calm_water(params, *inputs)
         t = inputs[0]
         # on whole multiples of 1/rate of the mission clock, where the other aids' samples
@@ -130,14 +131,15 @@ class ModelVelocityAid(Aid):
         ts = np.arange(np.ceil(t[0] * rate), np.floor(t[-1] * rate) + 1) / rate
         nu = np.column_stack([np.interp(ts, t, x) for x in (u, v, w)])
         if balance is not None:
-            du_dt, dv_dt, surge_ratio, sway_ratio, surge_sigma = balance
+            *accelerations, surge_ratio, sway_ratio, heave_ratio, surge_sigma = balance
             stacked = stack_inputs(*inputs[1:])
-            u_fb, v_fb = force_balance(params, t, stacked, u, v, w, du_dt, dv_dt,
-                                       surge_ratio, sway_ratio)  # fmt: skip
+            u_fb, v_fb, w_fb = force_balance(params, t, stacked, u, v, w, *accelerations,
+                                             surge_ratio, sway_ratio, heave_ratio)  # fmt: skip
             u_fb = np.interp(ts, t, u_fb)
             solved = np.isfinite(u_fb)
             nu[solved, 0] = u_fb[solved]
             nu[:, 1] = np.interp(ts, t, v_fb)
+            nu[:, 2] = np.interp(ts, t, w_fb)
             sigma = kwargs["sigma"]
             kwargs["surge_variance"] = np.where(solved, surge_sigma**2, sigma**2)
         return cls(ts, nu, **kwargs)
@@ -145,7 +147,8 @@ class ModelVelocityAid(Aid):
 
 @njit(cache=True)
 def _through_water(nu_r_b, x_nav, nominal, depth, augmented, top, thickness):
-    """Innovation and Jacobian of the ModelVelocityAid model (compiled)."""
+    """Innovation and Jacobian of the ModelVelocityAid model (compiled), with the
+    model's own error b (states.model_bias, when declared): z = C_bn^T (v_n - c) + b."""
     C_nb = quat_to_dcm(x_nav[6:10]).T.copy()
     J = np.zeros((3, nominal.shape[0]))
     c, dc_dd = current_at(nominal, augmented, top, thickness, depth, J)
@@ -154,4 +157,10 @@ def _through_water(nu_r_b, x_nav, nominal, depth, augmented, top, thickness):
     H[:, 3:6] += C_nb
     H[:, 6:9] = C_nb @ skew(w_n)
     H[:, 2] -= C_nb @ dc_dd
-    return nu_r_b - C_nb @ w_n, H
+    predicted = C_nb @ w_n
+    i_model = augmented[5]
+    if i_model >= 0:
+        for i in range(3):
+            predicted[i] += nominal[i_model + i]
+            H[i, i_model + i] = 1.0
+    return nu_r_b - predicted, H

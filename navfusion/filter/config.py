@@ -84,7 +84,8 @@ class ModelVelocityConfig(AidConfig):
     ``surge = "force_balance"`` takes the surge from the force balance with the water's
     acceleration (navfusion.aiding.force_balance), error ``surge_sigma`` [m/s]; its
     attitude and velocity over ground come from a first forward pass of the same filter
-    with the calm-water surge, so the run costs one forward pass more.
+    with the calm-water surge, so the run costs one forward pass more. With it,
+    ``heave = "force_balance"`` forces the heave by the water too.
     """
 
     sigma: Positive = 0.03
@@ -94,6 +95,13 @@ class ModelVelocityConfig(AidConfig):
     forgetting: Annotated[float, Field(gt=0, le=1)] = 1.0
     surge: Literal["calm_water", "force_balance"] = "calm_water"
     surge_sigma: Positive = 0.01
+    heave: Literal["calm_water", "force_balance"] = "calm_water"
+
+    @model_validator(mode="after")
+    def _heave_needs_the_balance(self):
+        if self.heave == "force_balance" and self.surge != "force_balance":
+            raise ValueError('heave = "force_balance" needs surge = "force_balance"')
+        return self
 
 
 class CurrentFixConfig(AidConfig):
@@ -220,6 +228,19 @@ class DvlBias(_Strict):
     sigma: Positive = 0.001
 
 
+class ModelBias(GaussMarkov):
+    """Error of the model-aided velocity per body axis [m/s], first-order Gauss-Markov.
+
+    A motion-response model errs slowly: its coefficients, the water's acceleration and
+    rotation that it does not see, change over seconds. Fused as white noise at 5 Hz that
+    error passes into the current between ADCP ensembles; as a state, the ADCP and the
+    DVL measure it at every ensemble and the model keeps only its fast part between them.
+    """
+
+    sigma: Positive = 0.03
+    correlation_time: Positive = 10.0
+
+
 class StatesConfig(_Strict):
     """Augmented states: DVL scale factor (dimensionless), misalignment (deg), current (m/s),
     depth offset (m)."""
@@ -229,6 +250,7 @@ class StatesConfig(_Strict):
     current: CurrentState | None = None
     depth_bias: DepthBias | None = None
     dvl_bias: DvlBias | None = None
+    model_bias: ModelBias | None = None
     current_profile: CurrentProfile | None = None
 
 
@@ -276,6 +298,7 @@ class FilterConfig(_Strict):
             depth_bias=s.depth_bias is not None,
             n_layers=s.current_profile.n_layers if s.current_profile else 0,
             dvl_bias=s.dvl_bias is not None,
+            model_bias=s.model_bias is not None,
         )
 
 

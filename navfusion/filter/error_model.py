@@ -55,10 +55,10 @@ def system_matrix(
     """Fill F (n, n) in place for the nominal state x_nav and bias-corrected IMU means.
 
     ``augmented`` holds the start indices (dvl_scale, dvl_misalignment, current,
-    current_profile), -1 when absent, and the number of profile layers
-    (StateLayout.augmented); ``tau`` the correlation times (accel bias, gyro bias, current,
-    profile layers; infinite for random-walk layers) [s]. The gyro rate enters only
-    through omega_in (Groves' F has no omega_ib term in the NED form).
+    current_profile), -1 when absent, the number of profile layers and the model_bias
+    start (StateLayout.augmented); ``tau`` the correlation times (accel bias, gyro bias,
+    current, profile layers, infinite for random-walk layers; model bias) [s]. The gyro
+    rate enters only through omega_in (Groves' F has no omega_ib term in the NED form).
 
     Only the 15 navigation and IMU-bias states are coupled; every augmented state is its
     own first-order process (a diagonal entry of F or none), which the propagation
@@ -157,6 +157,10 @@ def system_matrix(
     if i_cur >= 0:
         for i in range(3):
             F[i_cur + i, i_cur + i] = -1.0 / tau[2]
+    i_model = augmented[5]
+    if i_model >= 0:
+        for i in range(3):
+            F[i_model + i, i_model + i] = -1.0 / tau[4]
     # profile layers: Gauss-Markov when tau[3] is finite, else random walks (zero rows)
     if augmented[3] >= 0 and np.isfinite(tau[3]):
         for i in range(2 * augmented[4]):

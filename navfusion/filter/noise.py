@@ -63,7 +63,7 @@ class ProcessModel:
     """What the compiled propagation needs besides the nominal state.
 
     ``q``: white-noise density per error state; ``tau``: correlation times (accel bias,
-    gyro bias, current, profile layers; infinite for random-walk layers) [s];
+    gyro bias, current, profile layers, infinite for random-walk layers; model bias) [s];
     ``augmented``: StateLayout.augmented; ``sigma0``: initial one-sigma of states 9..
     (0..8 come from the initialization).
     """
@@ -83,7 +83,9 @@ class ProcessModel:
         prof = config.states.current_profile
         tau_p = prof.correlation_time if prof and prof.correlation_time else np.inf
         tau_c = current_correlation_time(cur, navlog) if cur else 1.0
-        tau = np.array([tau_b, tau_b, tau_c, tau_p])
+        model_bias = config.states.model_bias
+        tau_m = model_bias.correlation_time if model_bias else 1.0
+        tau = np.array([tau_b, tau_b, tau_c, tau_p, tau_m])
         augmented = layout.augmented
         ns, bs = config.imu.noise_scale, config.imu.bias_scale
         q = noise_density(
@@ -111,6 +113,10 @@ class ProcessModel:
             sigma0[layout.depth_bias] = settings.depth.sigma
         if layout.dvl_bias != ABSENT:
             sigma0[layout.dvl_bias : layout.dvl_bias + 3] = states.dvl_bias.sigma
+        if layout.model_bias != ABSENT:
+            m = slice(layout.model_bias, layout.model_bias + 3)
+            q[m] = 2.0 * model_bias.sigma**2 / tau_m
+            sigma0[m] = model_bias.sigma
         if layout.current_profile != ABSENT:
             layers = layout.profile
             if prof.correlation_time:  # Gauss-Markov with steady-state sigma

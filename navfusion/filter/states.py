@@ -21,6 +21,8 @@ dvl_mis    3      DVL misalignment [rad], small rotation, random constant
 current    3      water current in NED [m/s], first-order Gauss-Markov
 depth_bias 1      pressure-depth offset [m], random constant
 dvl_bias   3      DVL velocity offset in body axes [m/s], random constant
+model_bias 3      error of the model-aided velocity in body axes [m/s], first-order
+                  Gauss-Markov: the model's error is correlated over seconds
 profile    2 L    current-profile layers: north, east water current [m/s] of L depth
                   layers (random walks or Gauss-Markov), the depth profile the ADCP
                   water track maps
@@ -56,6 +58,7 @@ class StateLayout:
     current: int = ABSENT
     depth_bias: int = ABSENT
     dvl_bias: int = ABSENT
+    model_bias: int = ABSENT
     current_profile: int = ABSENT
     n_layers: int = 0
 
@@ -68,6 +71,7 @@ class StateLayout:
         depth_bias: bool = False,
         n_layers: int = 0,
         dvl_bias: bool = False,
+        model_bias: bool = False,
     ) -> StateLayout:
         """Base states followed by the declared augmented states, in the documented order.
 
@@ -82,6 +86,7 @@ class StateLayout:
             ("current", 3, current),
             ("depth_bias", 1, depth_bias),
             ("dvl_bias", 3, dvl_bias),
+            ("model_bias", 3, model_bias),
             ("current_profile", 2 * n_layers, n_layers > 0),
         ):
             if wanted:
@@ -91,10 +96,11 @@ class StateLayout:
 
     @property
     def augmented(self) -> np.ndarray:
-        """(dvl_scale, dvl_misalignment, current, current_profile, n_layers): the starts
-        (ABSENT when undeclared) and layer count the compiled error model reads."""
+        """(dvl_scale, dvl_misalignment, current, current_profile, n_layers, model_bias):
+        the starts (ABSENT when undeclared) and layer count the compiled models read."""
         return np.array([self.dvl_scale, self.dvl_misalignment, self.current,
-                         self.current_profile, self.n_layers], np.int64)  # fmt: skip
+                         self.current_profile, self.n_layers, self.model_bias],
+                        np.int64)  # fmt: skip
 
     @property
     def measurement_indices(self) -> np.ndarray:
@@ -129,6 +135,8 @@ class StateLayout:
             names.append("depth_bias")
         if self.dvl_bias != ABSENT:
             names += [f"dvl_bias_{a}" for a in "xyz"]
+        if self.model_bias != ABSENT:
+            names += [f"model_bias_{a}" for a in "xyz"]
         for j in range(self.n_layers):
             names += [f"layer{j}_n", f"layer{j}_e"]
         return names
