@@ -3,11 +3,12 @@
     python benchmarks/currents.py [--part tamar midwater tactical rls] [--seeds N]
                                   [--json FILE]
 
-- tamar: per run of tamar-runs, SE (WVAM paper eq. 2) and std of the WVAM, observer and
-  filter currents against the truth current, per NED axis, with the run's averaged yaw
-  and pitch deviations (layout of the WVAM paper's Table 1 and Figure 7): the filter at
-  every output epoch and at the ADCP's ensembles (filter@adcp), and the same filter with
-  the calm-water model's surge and sway (filter-calm).
+- tamar: per run of tamar-runs through filters/full-estuary, SE (WVAM paper eq. 2) and
+  std of the WVAM, observer and filter currents against the truth current, per NED axis,
+  with the run's averaged yaw and pitch deviations (layout of the WVAM paper's Table 1
+  and Figure 7): the filter at every output epoch, at the ADCP's ensembles
+  (filter@adcp) and smoothed (filter-smooth), and the same filter with the calm-water
+  model's surge, sway and heave (filter-calm).
 - midwater: drift over the dvl_no_lock dropout of midwater-dvl-loss (accumulated inside
   the window, navfusion.metrics.accuracy_report) for full, full without the navlog-derived
   WVAM/observer currents, ins-dvl, model aid without current states and ins-depth,
@@ -52,13 +53,6 @@ PAPERS = (
     "observer std 0.094 / 0.066 / 0.032 m/s (observer paper Table 5); goal <= 0.02 m/s std "
     "in calm runs, <= 0.05 m/s where deviations pass 8 deg (WVAM exceeded 0.1 m/s there)"
 )
-# a tidal estuary: the uniform part of the current is turbulence of tenths of m/s over
-# seconds, so the current must be measured at the DVL's rate: model velocity at 5 Hz, its
-# surge and sway with the water's acceleration (navfusion.aiding.force_balance)
-ESTUARY = {
-    "states": {"current": {"sigma": 0.3, "correlation_time": 10.0}},
-    "aiding": {"model_velocity": {"rate": 5.0, "sigma": 0.02, "surge": "force_balance"}},
-}
 
 
 def variant(base: str, drop=(), name=None, **tables):
@@ -84,20 +78,20 @@ def deviations(truth, window):
 
 def tamar(out: dict) -> None:
     mission = simulate("tamar-runs")
-    config = variant("full", name="full-estuary", **ESTUARY)
     started = time.perf_counter()
-    sol = process(mission, config)
+    sol = process(mission, "full-estuary")
+    smoothed = process(mission, "full-estuary", smooth=True).currents
     # the same filter with the calm-water model (the papers' model), for comparison
-    calm = variant("full", name="full-estuary-calm", states=ESTUARY["states"],
-                   aiding={"model_velocity": {**ESTUARY["aiding"]["model_velocity"],
-                                              "surge": "calm_water"}})  # fmt: skip
+    calm = variant("full-estuary", name="full-estuary-calm",
+                   aiding={"model_velocity": {"surge": "calm_water",
+                                              "heave": "calm_water"}})  # fmt: skip
     calm_filter = process(mission, calm).currents.query("method == 'filter'")
-    print(f"\ntamar-runs, filter full (estuary current tuning {ESTUARY}), "
+    print(f"\ntamar-runs, filter full-estuary (filters/full-estuary.toml), "
           f"{time.perf_counter() - started:.0f} s")  # fmt: skip
     print(PAPERS)
     truth = mission.get("truth")
     runs = mission.settings.scenario["runs"]
-    header = f"{'run':>3} {'yaw dev':>7} {'pitch dev':>9}  {'method':<11}"
+    header = f"{'run':>3} {'yaw dev':>7} {'pitch dev':>9}  {'method':<13}"
     print(header + "  SE n/e/d [m/s]          std n/e/d [m/s]")
     rows = []
     # the filter also at the ADCP's ensembles only: the instants the papers compare at
@@ -110,8 +104,10 @@ def tamar(out: dict) -> None:
     k = np.unique(k[(k >= 0) & (ensembles - t_filt[np.maximum(k, 0)] < 0.01)])
     at_adcp = filt.iloc[k].assign(method="filter@adcp")
     estimates = pd.concat(
-        [sol.currents, at_adcp, calm_filter.assign(method="filter-calm")], ignore_index=True
-    )
+        [sol.currents, at_adcp,
+         smoothed.query("method == 'filter'").assign(method="filter-smooth"),
+         calm_filter.assign(method="filter-calm")], ignore_index=True,
+    )  # fmt: skip
     for r, (a, b) in enumerate(runs, 1):
         yaw_dev, pitch_dev = deviations(truth, (a, b))
         for method, est in estimates.groupby("method", sort=False):
@@ -121,7 +117,7 @@ def tamar(out: dict) -> None:
             sd = [err[x]["std"] for x in "ned"]
             rows.append({"run": r, "yaw_dev": yaw_dev, "pitch_dev": pitch_dev,
                          "method": method, "se": se, "std": sd})  # fmt: skip
-            print(f"{r:>3} {yaw_dev:7.1f} {pitch_dev:9.1f}  {method:<11}  "
+            print(f"{r:>3} {yaw_dev:7.1f} {pitch_dev:9.1f}  {method:<13}  "
                   + " / ".join(f"{v:.3f}" for v in se) + "   "
                   + " / ".join(f"{v:.3f}" for v in sd))  # fmt: skip
     out["tamar"] = rows

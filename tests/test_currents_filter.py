@@ -63,6 +63,21 @@ def test_profile_limits_and_distance_correlation():
     assert current_correlation_time(cfg.states.current, navlog) == pytest.approx(400.0)
 
 
+def test_estuary_entry_declares_the_model_error(short_mission):
+    """filters/full-estuary: full with the water-forced model at 5 Hz and the model's
+    error as a Gauss-Markov state of 3 body axes, before the profile layers."""
+    cfg = load_filter("full-estuary")
+    mv = cfg.aiding.model_velocity
+    assert (mv.surge, mv.heave, mv.rate) == ("force_balance", "force_balance", 5.0)
+    layout = cfg.layout()
+    assert layout.model_bias == 15 + 1 + 3 + 3 + 1 + 3 == layout.current_profile - 3
+    model = ProcessModel.for_mission(short_mission.settings, cfg, layout)
+    b = slice(layout.model_bias, layout.model_bias + 3)
+    np.testing.assert_allclose(model.q[b], 2 * 0.05**2 / 3.0)
+    np.testing.assert_allclose(model.sigma0[b], 0.05)
+    assert model.tau[4] == 3.0
+
+
 def test_process_noise_of_layers_is_a_random_walk(short_mission):
     cfg = load_filter("full")
     layout = cfg.layout()
@@ -143,3 +158,33 @@ def test_gauss_markov_layers():
     model = ProcessModel.for_mission(settings, cfg, layout)
     np.testing.assert_allclose(model.q[layout.current_profile :], 2 * 0.2**2 / 3600.0)
     assert model.tau[3] == 3600.0
+
+
+@pytest.mark.slow
+def test_estuary_filter_meets_the_calm_run_goal():
+    """tamar-runs through filters/full-estuary: the forward filter's current within
+    0.02 m/s std of the truth on every NED axis in the calm runs 1 and 6, and better
+    than the calm-water model's there (benchmarks/currents.py --part tamar prints all
+    nine runs)."""
+    from navfusion.metrics import current_errors
+
+    mission = simulate("tamar-runs")
+    truth = mission.get("truth")
+    runs = mission.settings.scenario["runs"]
+    estuary = load_filter("full-estuary")
+    mv = estuary.aiding.model_velocity.model_copy(
+        update={"surge": "calm_water", "heave": "calm_water"}
+    )
+    calm = estuary.model_copy(
+        update={"aiding": estuary.aiding.model_copy(update={"model_velocity": mv})}
+    )
+    for name, config in (("estuary", "full-estuary"), ("calm", calm)):
+        filt = process(mission, config).currents.query("method == 'filter'")
+        for r in (0, 5):
+            a, b = runs[r]
+            err = current_errors(filt[(filt["t"] >= a) & (filt["t"] <= b)], truth)
+            std = [err[x]["std"] for x in "ned"]
+            if name == "estuary":
+                assert max(std) <= 0.02, (r + 1, std)
+            else:
+                assert max(std) > 0.02, (r + 1, std)
