@@ -3,13 +3,17 @@ the IMU, the calm-water prediction, and RLS identification from DVL-locked spans
 
 import numpy as np
 import pandas as pd
+import pytest
 
+from navfusion.aiding import require_damping
 from navfusion.aiding.current_fix import CurrentFixAid
 from navfusion.aiding.model_velocity import ModelVelocityAid, imu_model_inputs, rls_params
+from navfusion.errors import MissionError
 from navfusion.filter.eskf import inject
 from navfusion.filter.states import ProfileGrid, StateLayout
 from navfusion.ins import state_from
 from navfusion.model import load_params, simulate_calm_water, trim_velocity
+from navfusion.model.three_dof import ThreeDofParams
 from navfusion.rotation import quat_to_dcm
 
 GRID = ProfileGrid(top=0.0, thickness=20.0, n_layers=4)
@@ -161,3 +165,32 @@ def test_rls_recovers_the_model_from_dvl_locked_spans():
     err = np.abs(params.theta - truth.theta)[dominant] / np.abs(truth.theta[dominant])
     assert err.max() < 0.05
     assert np.all(result.rms_error() < 0.01)
+
+
+def test_an_identified_model_without_damping_is_refused():
+    """A fit of straight runs can give v|v| the wrong sign: the pipeline names the
+    coefficient and the key instead of fusing a model that diverges."""
+    params = load_params("gavia-3dof")
+    require_damping(params, "full.toml")  # the catalogue's model damps every axis
+    beta = params.beta.copy()
+    beta[1] = 0.0057
+    undamped = ThreeDofParams(params.alpha, beta, params.gamma, params.xn, params.surge_mass,
+                              params.kind)  # fmt: skip
+    with pytest.raises(MissionError, match=r"b2 \(v\|v\|\) = 0.0057") as err:
+        require_damping(undamped, "full.toml")
+    assert err.value.column == "aiding.model_velocity.identify"
+
+
+def test_a_diverged_model_sample_is_refused_not_fused():
+    """Velocities through water beyond any vehicle's speed are a diverged simulation:
+    NaN, so the aid refuses them (missing_value) instead of fusing absurd readings."""
+    params = load_params("gavia-3dof")
+    n = 100
+    t = np.arange(n) * 0.1
+    rpm = np.full(n, 700.0)
+    rpm[60:] = 1e6  # a corrupt command drives the surge past any physical speed
+    zeros = np.zeros(n)
+    aid = ModelVelocityAid.from_inputs(params, (t, rpm, zeros, zeros, zeros, zeros, zeros),
+                                       1.0, sigma=0.03, datum_height=0.0, layout=LAYOUT,
+                                       grid=GRID)  # fmt: skip
+    assert aid.missing[:6].sum() == 0 and aid.missing[7:].all()

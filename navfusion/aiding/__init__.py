@@ -131,6 +131,7 @@ def _model_velocity(mission, config, layout):
     dvl = mission.get("dvl")
     if c.identify == "rls" and dvl is not None:
         params, _, _ = rls_params(params, inputs, dvl, mission.get("adcp"), c.forgetting)
+        require_damping(params, f"{config.name or 'filter'}.toml")
     balance = None
     if c.surge == "force_balance":
         accelerations = _kinematics(mission, config, imu, gyro, accel, inputs)
@@ -142,6 +143,27 @@ def _model_velocity(mission, config, layout):
         params, inputs, c.rate, balance, sigma=c.sigma,
         datum_height=mission.settings.datum.height, layout=layout, grid=config.profile_grid(),
     )  # fmt: skip
+
+
+def require_damping(params, source) -> None:
+    """Refuse an identified model that does not damp every axis.
+
+    The quadratic damping a3 (u|u|), b2 (v|v|) and g2 (w|w|) of eqs. (6)-(8) are a
+    hull's drag divided by its mass and are negative for every vehicle. Straight runs do
+    not excite sway and heave, and RLS then fits noise there: a coefficient of the wrong
+    sign makes the calm-water and water-forced models diverge, and their velocities
+    would reach the filter as absurd measurements.
+    """
+    alpha, beta, gamma = params.coefficients
+    for name, value in (("a3 (u|u|)", alpha[2]), ("b2 (v|v|)", beta[1]), ("g2 (w|w|)", gamma[1])):
+        if not value < 0.0:
+            raise MissionError(
+                source,
+                f"the model identified on line has {name} = {value:.3g}, no damping: the "
+                "DVL-locked spans do not excite that axis; identify from a mission with "
+                'turns and depth changes, or use identify = "file"',
+                column="aiding.model_velocity.identify",
+            )
 
 
 def _kinematics(mission, config, imu, gyro, accel, inputs):

@@ -29,6 +29,7 @@ from navfusion.rotation import quat_to_dcm, skew
 INPUT_RATE = 10.0  # Hz: model inputs are block means of the IMU at this rate
 DERIVATIVE_WINDOW = 1.0  # s, Savitzky-Golay window of qdot, rdot and the RLS accelerations
 CURRENT_WINDOW = 61  # ADCP ensembles averaged into the current that RLS subtracts
+MAX_SPEED_THROUGH_WATER = 10.0  # m/s per body axis: beyond any AUV, a diverged model
 
 
 def block_means(t_imu, values):
@@ -142,6 +143,9 @@ class ModelVelocityAid(Aid):
             nu[:, 2] = np.interp(ts, t, w_fb)
             sigma = kwargs["sigma"]
             kwargs["surge_variance"] = np.where(solved, surge_sigma**2, sigma**2)
+        # a simulation that left any physical speed has diverged: those samples are
+        # refused (missing_value), not fused as absurd readings
+        nu[~(np.abs(nu) <= MAX_SPEED_THROUGH_WATER).all(axis=1)] = np.nan
         return cls(ts, nu, **kwargs)
 
 
