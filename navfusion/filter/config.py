@@ -233,17 +233,19 @@ class ModelBias(GaussMarkov):
 
     A motion-response model errs slowly: its coefficients, the water's acceleration and
     rotation that it does not see, change over seconds. Fused as white noise at 5 Hz that
-    error passes into the current between ADCP ensembles; as a state, the ADCP and the
-    DVL measure it at every ensemble and the model keeps only its fast part between them.
+    error passes into the current between ADCP ensembles; as a state, each ensemble (the
+    water relative to the vehicle) with the DVL (the vehicle over ground) measures it, and
+    the model keeps only its fast part between them. The defaults are the best of
+    tamar-runs (docs/filter.md).
     """
 
-    sigma: Positive = 0.03
-    correlation_time: Positive = 10.0
+    sigma: Positive = 0.05
+    correlation_time: Positive = 3.0
 
 
 class StatesConfig(_Strict):
     """Augmented states: DVL scale factor (dimensionless), misalignment (deg), current (m/s),
-    depth offset (m)."""
+    depth offset (m), DVL offset (m/s), model error (m/s), current profile (m/s)."""
 
     dvl_scale: RandomConstant | None = None
     dvl_misalignment: RandomConstant | None = None
