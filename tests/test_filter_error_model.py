@@ -73,7 +73,7 @@ def test_system_matrix_matches_numerical_derivative(lat_deg, v_n):
     accel = np.array([0.3, -0.2, -9.7])
     b_est = np.array([1e-3, -2e-3, 5e-4, 1e-6, -2e-6, 3e-6])
     F = np.zeros((15, 15))
-    aug = np.array([-1, -1, -1, -1, 0])
+    aug = StateLayout.build(False, False, False).augmented  # base states only
     system_matrix(F, x_est, accel, gyro, aug, TAU)
     scales = np.r_[
         np.full(3, 100.0), np.full(3, 0.01), np.full(3, 1e-4), np.full(3, 1e-3), np.full(3, 1e-5)
