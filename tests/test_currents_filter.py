@@ -171,12 +171,8 @@ def test_estuary_filter_meets_the_calm_run_goal():
     mission = simulate("tamar-runs")
     truth = mission.get("truth")
     runs = mission.settings.scenario["runs"]
-    estuary = load_filter("full-estuary")
-    mv = estuary.aiding.model_velocity.model_copy(
-        update={"surge": "calm_water", "heave": "calm_water"}
-    )
-    calm = estuary.model_copy(
-        update={"aiding": estuary.aiding.model_copy(update={"model_velocity": mv})}
+    calm = load_filter("full-estuary").with_aid(
+        "model_velocity", surge="calm_water", heave="calm_water"
     )
     for name, config in (("estuary", "full-estuary"), ("calm", calm)):
         filt = process(mission, config).currents.query("method == 'filter'")

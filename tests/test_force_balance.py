@@ -134,6 +134,13 @@ def test_surge_and_heave_choices_are_validated():
         parse_filter(
             {"description": "x", "aiding": {"model_velocity": {"heave": "force_balance"}}}, "f.toml"
         )
+    # a programmatic copy is validated the same way, and leaves the original as it was
+    full = load_filter("full")
+    with pytest.raises(ValueError, match="needs surge"):
+        full.with_aid("model_velocity", heave="force_balance")
+    both = full.with_aid("model_velocity", surge="force_balance", heave="force_balance")
+    assert both.aiding.model_velocity.heave == "force_balance"
+    assert full.aiding.model_velocity.surge == full.aiding.model_velocity.heave == "calm_water"
 
 
 def test_force_balance_follows_accelerating_water():
@@ -149,9 +156,7 @@ def test_force_balance_follows_accelerating_water():
     assert ratios == pytest.approx((70.0 / 70.746, 70.0 / 126.51, 70.0 / 126.51), rel=1e-4)
     surge = {}
     for mode in ("calm_water", "force_balance"):
-        config = full.model_copy(update={"aiding": full.aiding.model_copy(
-            update={"model_velocity": c.model_copy(update={"surge": mode})})})  # fmt: skip
-        aid = _model_velocity(mission, config, layout)
+        aid = _model_velocity(mission, full.with_aid("model_velocity", surge=mode), layout)
         surge[mode] = (aid.t, aid.items[:, :3], aid.items[:, 3])
     truth = mission.get("truth")
     t, fb, var_fb = surge["force_balance"]

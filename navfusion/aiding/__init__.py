@@ -173,10 +173,8 @@ def _kinematics(mission, config, imu, gyro, accel, inputs):
     and pitch, good to 0.01 deg, where the navlog's are not."""
     from navfusion.pipeline import process
 
-    calm = config.aiding.model_velocity.model_copy(update={"surge": "calm_water"})
-    first = process(mission, config.model_copy(
-        update={"aiding": config.aiding.model_copy(update={"model_velocity": calm})}
-    )).solution  # fmt: skip
+    calm = config.with_aid("model_velocity", surge="calm_water", heave="calm_water")
+    first = process(mission, calm).solution
     t = inputs[0]
     at = {k: np.interp(t, first["t"], first[k]) for k in ("lat", "depth", "vn", "ve", "vd")}
     roll, pitch = (np.radians(np.interp(t, first["t"], first[k])) for k in ("roll", "pitch"))

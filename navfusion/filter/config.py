@@ -285,6 +285,12 @@ class FilterConfig(_Strict):
     aiding: AidingConfig = AidingConfig()
     initialization: InitializationConfig = InitializationConfig()
 
+    def with_aid(self, name: str, **fields) -> FilterConfig:
+        """A copy with fields of ``[aiding.NAME]`` replaced, validated as the file's are."""
+        aid = getattr(self.aiding, name)
+        aid = type(aid).model_validate({**aid.model_dump(), **fields})
+        return self.model_copy(update={"aiding": self.aiding.model_copy(update={name: aid})})
+
     def profile_grid(self) -> ProfileGrid | None:
         """The current profile's layer grid, None without a profile."""
         profile = self.states.current_profile
