@@ -88,13 +88,18 @@ def process(
     debug: Annotated[
         bool, typer.Option("--debug", help="Check P symmetric positive definite every step.")
     ] = False,
+    threads: Annotated[
+        int | None,
+        typer.Option(min=1, help="Threads for the smoother's replay (default: one per CPU)."),
+    ] = None,
 ) -> None:
     """Run the navigation filter over a mission and write solution.csv and metrics.json."""
     from navfusion.pipeline import process as run_process
 
     solution = run_process(
-        mission, filter=filter, smooth=smooth, rate_hz=rate, progress=True, debug=debug
-    )
+        mission, filter=filter, smooth=smooth, rate_hz=rate, progress=True, debug=debug,
+        threads=threads,
+    )  # fmt: skip
     solution.write(out, format=format)
     m = solution.metrics
     console.print(

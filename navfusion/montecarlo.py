@@ -60,7 +60,8 @@ def score_run(
     rows = []
     for config in filters:
         for smoothed in (False, True) if smooth else (False,):
-            solution = process(mission, filter=config, smooth=smoothed)
+            # one thread: the pool or cluster already runs a worker per core
+            solution = process(mission, filter=config, smooth=smoothed, threads=1)
             whole = solution.metrics["accuracy"]["whole_run"]
             t, pos, vel = metrics.nees_per_epoch(mission, solution)
             grid, pos = _on_grid(t, pos)

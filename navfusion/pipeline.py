@@ -101,6 +101,7 @@ def process(
     rate_hz: float | None = None,
     progress: bool = False,
     debug: bool = False,
+    threads: int | None = None,
 ) -> Solution:
     """Run the closed-loop error-state EKF (and, with ``smooth``, the RTS smoother).
 
@@ -109,19 +110,23 @@ def process(
     1 Hz; else ticks at ``rate_hz``. ``progress`` draws a rich progress bar on long runs.
     ``debug`` checks the covariance for symmetry and positive definiteness after every
     step (a NaN covariance stops every run): navfusion.filter.health.CovarianceError.
+    ``threads``: how many threads the smoother replays the forward pass's covariances on
+    (default one per core; navfusion.filter.smoother.rts_segments).
 
     BLAS runs single-threaded inside: the filter's matrices are small (20-90 states), so
     threads gain nothing, and when campaign workers already occupy every core they
     oversubscribe it (an 83x83 product was seen 230x slower on a loaded 2-core machine).
     """
     with threadpool_limits(limits=1, user_api="blas"):
-        return _process(mission_or_path, filter, smooth, rate_hz, progress, debug)
+        return _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
 
 
-def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solution:
+def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads) -> Solution:
     started = time.perf_counter()
     if rate_hz is not None and not rate_hz > 0:
         raise ValueError(f"rate_hz must be positive, not {rate_hz!r}")
+    if threads is not None and not (isinstance(threads, int) and threads >= 1):
+        raise ValueError(f"threads must be a whole number of at least 1, not {threads!r}")
     if not isinstance(mission_or_path, Mission):
         mission_or_path = load_mission(mission_or_path)
     mission = mission_or_path
@@ -168,7 +173,7 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug) -> Solut
     if smooth:
         dxs, var_s = rts_segments(
             schedule.restarts, fwd.X_e, fwd.means, t, schedule.epoch_index, fwd.store,
-            fwd.corrections, model.q, model.augmented, model.tau,
+            fwd.corrections, model.q, model.augmented, model.tau, threads,
         )  # fmt: skip
         fwd.store.release()
         monitor.check_variances(var_s, t[schedule.epoch_index[fwd.kept]], "smoother")

@@ -167,6 +167,20 @@ def test_ten_minute_imu_gap_restarts_from_aiding(clean, truth_n, t0, smooth, tmp
     assert written["discontinuity"].to_numpy().sum() == 1
 
 
+def test_smoother_threads_give_one_pass_numbers_across_a_restart(clean, t0, monkeypatch):
+    """Replayed on three threads in batches of a few epochs, each side of an IMU-gap
+    restart on its own, the smoother gives exactly the numbers of one thread."""
+    from navfusion.filter import smoother
+
+    m = faults.imu_gap(clean, t0 + T_FAULT, GAP_S)
+    monkeypatch.setattr(smoother, "BATCH_EPOCHS", 5)
+    one = process(m, filter="ins-dvl-usbl", smooth=True, threads=1)
+    three = process(m, filter="ins-dvl-usbl", smooth=True, threads=3)
+    assert len(one.metrics["events"]["discontinuities"]) == 1
+    pd.testing.assert_frame_equal(one.solution, three.solution, check_exact=True)
+    pd.testing.assert_frame_equal(one.sigmas, three.sigmas, check_exact=True)
+
+
 def test_faults_leave_the_input_mission_unchanged(clean, t0):
     before = {name: df.copy() for name, df in clean.streams.items()}
     suite = faults.fault_suite(clean, t0 + T_FAULT)

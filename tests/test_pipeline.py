@@ -218,6 +218,12 @@ def test_kept_transitions_give_the_smoother_it_would_rebuild(monkeypatch):
     pd.testing.assert_frame_equal(kept.sigmas, rebuilt.sigmas, check_exact=True)
 
 
+@pytest.mark.parametrize("threads", [0, 1.5])
+def test_smoother_threads_must_be_a_positive_whole_number(threads):
+    with pytest.raises(ValueError, match="threads must be a whole number"):
+        process(synthetic_mission(duration=5.0), filter="ins-dvl", smooth=True, threads=threads)
+
+
 def test_imu_arrays_are_read_only_views_of_a_read_mission(tmp_path):
     """A mission read from disk lends the filter its IMU columns: nothing copied, and the
     filter cannot write into the user's table."""

@@ -10,7 +10,9 @@ TRANSITION_STORE_MB): the same numbers, a third less time. The posterior covaria
 from the forward pass's covariance log (navfusion.filter.forward.SmootherStore): P at a
 checkpoint every CHECKPOINT_EVERY epochs, and the updates' downdate factors in between,
 from which each block's P(-) and P(+) are replayed (a DVL epoch logs 3 rows of n numbers
-where P takes n (n + 1) / 2).
+where P takes n (n + 1) / 2). The replay, with the gains, is three quarters of the work and
+each block's depends only on the forward pass's records, so it runs on worker threads
+(compiled without the GIL), batches ahead of the recursion, which alone is sequential.
 
 With closed-loop feedback the forward error estimates are zero after every reset, so
 the RTS fixed-interval recursion
@@ -25,6 +27,11 @@ back at epoch k+1, which turns dx^s_(k+1) into an error relative to the predicte
 
 from __future__ import annotations
 
+import os
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from queue import Queue
+
 import numpy as np
 from numba import njit
 
@@ -38,6 +45,10 @@ from navfusion.filter.eskf import (
     transition_product,
     unpack_upper,
 )
+
+# smoother epochs per batch of replayed blocks: 3 buffers of 128 matrices, 3 MB with 32
+# states, 23 MB with 86, held by each replay thread and the recursion
+BATCH_EPOCHS = 128
 
 
 @njit(cache=True)
@@ -114,79 +125,149 @@ def _downdate(P: np.ndarray, U_store: np.ndarray, first: int, end: int) -> None:
             P[i, j] = P[j, i]
 
 
-@njit(cache=True)
-def rts_backward(X_e, means, t, epoch_index, kept, a, b, P_store, p_row, U_store, u_end,
-                 T_store, corrections, q, augmented, tau, dxs, var):  # fmt: skip
-    """Smoothed error estimates dxs[a:b] and variances var[a:b] = diag(P^s) at the smoother
-    epochs kept[a:b], one segment, whose first epoch is a checkpoint.
+@njit(cache=True, nogil=True)
+def _replay(X_e, means, t, epoch_index, kept, starts, ends, b, P_store, p_row, U_store, u_end,
+            T_store, q, augmented, tau, post, prior, gain):  # fmt: skip
+    """What the recursion needs at the smoother epochs of the blocks ``starts``/``ends``
+    (consecutive, each from a checkpoint to the next) of a segment ending at epoch b, at
+    i = j - starts[0]: post[i] = P_j(+) and, but at the segment's last epoch, prior[i] =
+    P_(j+1)(-) and gain[i] = A_j.
 
-    Block by block from the last checkpoint back, the posterior covariances between two
-    checkpoints are replayed from the first (navfusion.filter.forward.SmootherStore):
-    P(-) by the transition (T_store's, or rebuilt by _transition), P(+) by the logged
-    downdates; then the recursion runs back over the block.
+    From each block's checkpoint P(-) is replayed by the transition (T_store's, or rebuilt
+    by _transition) and P(+) by the logged downdates (navfusion.filter.forward.
+    SmootherStore), up to the next checkpoint's P(-). The blocks depend on nothing but
+    the forward pass's records, so batches of them replay on separate threads.
     """
-    n = corrections.shape[1]
-    if p_row[a] < 0:
-        raise ValueError("rts_backward: a segment starts at an epoch without a checkpoint")
-    starts = np.flatnonzero(p_row[a:b] >= 0) + a
-    ends = np.append(starts[1:], b)
-    longest = np.max(ends - starts)
-    post = np.empty((longest + 1, n, n))  # P(+) at block epoch i
-    prior = np.empty((longest + 1, n, n))  # P(-) at block epoch i
-    phi_post = np.empty((longest + 1, n, n))  # Phi into block epoch i times P(+) before it
+    n = post.shape[1]
     F = np.zeros((n, n))
-    Ps = np.empty((n, n))
-    for blk in range(starts.shape[0] - 1, -1, -1):
+    for blk in range(starts.shape[0]):
         s0, s1 = starts[blk], ends[blk]
-        post[0] = unpack_upper(P_store[p_row[s0]], n)
-        for j in range(s0 + 1, min(s1, b - 1) + 1):  # up to the next checkpoint's P(-)
-            i = j - s0
+        P_post = unpack_upper(P_store[p_row[s0]], n)
+        for j in range(s0, s1):
+            i = j - starts[0]
+            post[i] = P_post
+            if j == b - 1:
+                break
             if T_store.shape[0]:
-                Phi_c, Qd_c, d, qd = read_transition(T_store[j], n)
+                Phi_c, Qd_c, d, qd = read_transition(T_store[j + 1], n)
             else:
-                Phi_c, Qd_c, d, qd = _transition(X_e, means, t, epoch_index, kept[j - 1],
-                                                 kept[j], q, augmented, tau, F)  # fmt: skip
-            prior[i] = post[i - 1]
-            propagate_blocks(prior[i], Phi_c, Qd_c, d, qd)
-            phi_post[i] = transition_product(Phi_c, d, post[i - 1])
-            if j < s1:
-                post[i] = prior[i]
-                _downdate(post[i], U_store, u_end[j - 1], u_end[j])
-        last = s1 - 1
-        if s1 == b:  # the segment's last epoch: smoothed is filtered
-            Ps[:] = post[last - s0]
-            for r in range(n):
-                var[last, r] = Ps[r, r]
-            dxs[last] = 0.0
-            last -= 1
-        for j in range(last, s0 - 1, -1):
-            i = j - s0
-            A = _gain(phi_post[i + 1], prior[i + 1])
+                Phi_c, Qd_c, d, qd = _transition(X_e, means, t, epoch_index, kept[j],
+                                                 kept[j + 1], q, augmented, tau, F)  # fmt: skip
+            P_prior = P_post.copy()
+            propagate_blocks(P_prior, Phi_c, Qd_c, d, qd)
+            gain[i] = _gain(transition_product(Phi_c, d, P_post), P_prior)
+            prior[i] = P_prior
+            if j + 1 < s1:
+                P_post = P_prior.copy()
+                _downdate(P_post, U_store, u_end[j], u_end[j + 1])
+
+
+@njit(cache=True, nogil=True)
+def _recursion(j0, j1, b, post, prior, gain, kept, corrections, Ps, dxs, var) -> None:
+    """The RTS recursion back over smoother epochs j1-1 .. j0 of a segment ending at epoch
+    b, from _replay's records at i = j - j0; Ps holds P^s of epoch j1 (of b - 1 once
+    reached, the segment's last epoch, where smoothed is filtered) and is updated in place.
+    """
+    n = Ps.shape[0]
+    for j in range(j1 - 1, j0 - 1, -1):
+        i = j - j0
+        if j == b - 1:
+            Ps[:] = post[i]
+            dxs[j] = 0.0
+        else:
+            A = gain[i]
             dxs[j] = A @ (dxs[j + 1] + corrections[kept[j + 1]])
-            Ps = post[i] + A @ (Ps - prior[i + 1]) @ A.T
-            Ps = 0.5 * (Ps + Ps.T)
-            for r in range(n):
-                var[j, r] = Ps[r, r]
+            S = post[i] + A @ (Ps - prior[i]) @ A.T
+            Ps[:] = 0.5 * (S + S.T)
+        for r in range(n):
+            var[j, r] = Ps[r, r]
 
 
-def rts_segments(restarts, X_e, means, t, epoch_index, store, corrections, q, augmented, tau):
-    """rts_backward over each run of smoother epochs between IMU-gap restarts.
+def _batches(starts: np.ndarray, ends: np.ndarray) -> list[tuple[int, int]]:
+    """Runs of consecutive blocks [first, last) holding at least BATCH_EPOCHS epochs."""
+    out, first = [], 0
+    for blk in range(len(starts)):
+        if ends[blk] - starts[first] >= BATCH_EPOCHS or blk == len(starts) - 1:
+            out.append((first, blk + 1))
+            first = blk + 1
+    return out
+
+
+def smoother_threads(threads: int | None) -> int:
+    """``threads``, else one per core this process may use."""
+    if threads is not None:
+        return threads
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+def rts_segments(restarts, X_e, means, t, epoch_index, store, corrections, q, augmented, tau,
+                 threads: int | None = None):  # fmt: skip
+    """Smoothed error estimates dxs and variances var = diag(P^s) at the smoother epochs
+    (``store``, the forward pass's navfusion.filter.forward.SmootherStore), each run of
+    them between IMU-gap restarts on its own.
 
     A restart re-initialises the covariance (navfusion.filter.health), so no transition
-    links the epochs either side of it: each segment is smoothed on its own.
-    ``store`` is the forward pass's navfusion.filter.forward.SmootherStore.
+    links the epochs either side of it. Within a segment, batches of blocks are replayed
+    (_replay) on ``threads`` threads (smoother_threads: default one per core; a campaign's
+    workers, one per core already, pass 1), up to that many batches ahead, while this
+    thread runs the recursion (_recursion) back through the batches already replayed:
+    the same arithmetic as one pass, in BATCH_EPOCHS-sized buffers of P(+), P(-) and A.
     """
     kept = store.kept
     K, n = len(kept), corrections.shape[1]
     dxs = np.empty((K, n))
     var = np.empty((K, n))
+    threads = smoother_threads(threads)
     bounds = np.r_[0, np.searchsorted(kept, restarts), K].astype(np.int64)
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        rts_backward(
-            X_e, means, t, epoch_index, kept, a, b, store.P_store, store.p_row, store.U_store,
-            store.u_end, store.T_store, corrections, q, augmented, tau, dxs, var,
-        )  # fmt: skip
+    pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
+    try:
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            if b == a:
+                continue
+            if store.p_row[a] < 0:
+                raise ValueError("rts_segments: a segment starts at an epoch without a checkpoint")
+            starts = np.flatnonzero(store.p_row[a:b] >= 0) + a
+            ends = np.append(starts[1:], b)
+
+            batches = _batches(starts, ends)[::-1]  # the recursion runs from the end
+            size = max(ends[last - 1] - starts[first] for first, last in batches)
+            free = Queue()  # buffers reused: fresh ones cost page faults the size of them
+            for _ in range(threads + 2):  # batches in flight: ``threads`` ahead and one in use
+                free.put(tuple(np.empty((size, n, n)) for _ in range(3)))
+
+            def replay(batch, starts=starts, ends=ends, b=b, free=free):
+                s, e = starts[batch[0] : batch[1]], ends[batch[0] : batch[1]]
+                post, prior, gain = buffers = free.get()
+                _replay(X_e, means, t, epoch_index, kept, s, e, b, store.P_store, store.p_row,
+                        store.U_store, store.u_end, store.T_store, q, augmented, tau,
+                        post, prior, gain)  # fmt: skip
+                return s[0], e[-1], buffers
+
+            Ps = np.empty((n, n))
+            if pool is None:
+                replayed = map(replay, batches)
+            else:
+                replayed = _ahead(pool, replay, batches, threads)
+            for j0, j1, buffers in replayed:
+                _recursion(j0, j1, b, *buffers, kept, corrections, Ps, dxs, var)
+                free.put(buffers)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     return dxs, var
+
+
+def _ahead(pool, fn, items, depth):
+    """fn(item) for the items in order, computed on ``pool`` at most ``depth`` items ahead
+    of the one consumed (which bounds the buffers held)."""
+    pending = deque()
+    items = iter(items)
+    for item in items:
+        pending.append(pool.submit(fn, item))
+        if len(pending) > depth:
+            yield pending.popleft().result()
+    while pending:
+        yield pending.popleft().result()
 
 
 @njit(cache=True)
