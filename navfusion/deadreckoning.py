@@ -529,7 +529,7 @@ def _forward(grid, D, Q, x0, P0, queue, sources, gates, accounts, shared) -> _Pa
                 account.refuse(result)
             continue
         nu, H, R = result
-        S_nu, PHt = innovation_covariance(P, H, R)
+        S_nu, HP = innovation_covariance(P, H, R)
         nis = normalized_innovation_squared(nu, S_nu)
         others = max((g.last_refused for i, g in enumerate(gates) if i != s), default=-np.inf)
         verdict = gate.check(nis, t_meas, others)
@@ -542,9 +542,9 @@ def _forward(grid, D, Q, x0, P0, queue, sources, gates, accounts, shared) -> _Pa
             continue
         if verdict == REACQUIRE:
             inflate(P, slice(0, 3), nu)
-            S_nu, PHt = innovation_covariance(P, H, R)
+            S_nu, HP = innovation_covariance(P, H, R)
             run.reacquisitions[src.stream] += 1
-        x += joseph_update(P, H, R, nu, S_nu, PHt)
+        x += joseph_update(P, H, R, nu, S_nu, HP)
         run.X_post[i], run.P_post[i] = x, P
         run.updated[i] = True
         if account is not None:

@@ -113,8 +113,8 @@ def test_profile_carries_water_measured_below_to_the_vehicle():
 
     def update(aid, i, x, nominal, P):
         nu, H, R = aid.compute(i, 0.0, x, nominal, np.zeros(3))
-        S, PHt = innovation_covariance(P, H, R)
-        inject(x, nominal, joseph_update(P, H, R, nu, S, PHt))
+        S, HP = innovation_covariance(P, H, R)
+        inject(x, nominal, joseph_update(P, H, R, nu, S, HP))
 
     carried = []
     for with_adcp in (True, False):

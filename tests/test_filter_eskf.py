@@ -55,9 +55,9 @@ def test_joseph_update_keeps_covariance_spd():
         H = rng.normal(size=(3, n)) * (1.0 / scales)
         R = np.diag(rng.uniform(1e-6, 1e-2, 3))
         nu = rng.normal(size=3) * 1e-2
-        S, PHt = innovation_covariance(P, H, R)
+        S, HP = innovation_covariance(P, H, R)
         before = np.trace(P / np.outer(scales, scales))
-        joseph_update(P, H, R, nu, S, PHt)
+        joseph_update(P, H, R, nu, S, HP)
         assert np.array_equal(P, P.T)
         assert np.linalg.eigvalsh(P / np.outer(scales, scales)).min() > 0.0
         assert np.trace(P / np.outer(scales, scales)) <= before + 1e-9
@@ -73,13 +73,13 @@ def test_downdate_factor_gives_the_joseph_posterior():
     P = (A @ A.T + n * np.eye(n)) * np.outer(scales, scales)
     H = rng.normal(size=(4, n)) / scales
     R = np.diag(rng.uniform(1e-4, 1e-2, 4))
-    S, PHt = innovation_covariance(P, H, R)
-    U = downdate_factor(S, PHt)
+    S, HP = innovation_covariance(P, H, R)
+    U = downdate_factor(S, HP)
     joseph = P.copy()
-    joseph_update(joseph, H, R, np.zeros(4), S, PHt)
+    joseph_update(joseph, H, R, np.zeros(4), S, HP)
     scale = np.outer(scales, scales)
     np.testing.assert_allclose((P - U @ U.T) / scale, joseph / scale, atol=1e-12)
-    assert np.isnan(downdate_factor(-S, PHt)).all()  # not positive definite: no number
+    assert np.isnan(downdate_factor(-S, HP)).all()  # not positive definite: no number
 
 
 def test_joseph_update_matches_textbook_kalman_update():
@@ -90,11 +90,11 @@ def test_joseph_update_matches_textbook_kalman_update():
     H = rng.normal(size=(2, n))
     R = np.diag([0.3, 0.7])
     nu = np.array([0.4, -1.2])
-    S, PHt = innovation_covariance(P, H, R)
+    S, HP = innovation_covariance(P, H, R)
     K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
     expected = (np.eye(n) - K @ H) @ P
     P_work = P.copy()
-    dx = joseph_update(P_work, H, R, nu, S, PHt)
+    dx = joseph_update(P_work, H, R, nu, S, HP)
     np.testing.assert_allclose(dx, K @ nu, rtol=1e-10)
     np.testing.assert_allclose(P_work, 0.5 * (expected + expected.T), rtol=1e-8, atol=1e-10)
     nis = normalized_innovation_squared(nu, S)
@@ -162,15 +162,15 @@ def _compressed_rows(rng, H):
     P = A @ A.T + np.eye(n)
     R = np.diag(rng.uniform(0.01, 0.05, m))
     nu = rng.normal(size=m)
-    S, PHt = innovation_covariance(P, H, R)
+    S, HP = innovation_covariance(P, H, R)
     nis = normalized_innovation_squared(nu, S)
     P_full = P.copy()
-    dx = joseph_update(P_full, H, R, nu, S, PHt)
+    dx = joseph_update(P_full, H, R, nu, S, HP)
     nu_c, H_c, R_c, residual = compress_measurement(nu, H, np.diag(R).copy())
-    S_c, PHt_c = innovation_covariance(P, H_c, R_c)
+    S_c, HP_c = innovation_covariance(P, H_c, R_c)
     assert normalized_innovation_squared(nu_c, S_c) + residual == pytest.approx(nis, rel=1e-9)
     P_c = P.copy()
-    np.testing.assert_allclose(joseph_update(P_c, H_c, R_c, nu_c, S_c, PHt_c), dx, atol=1e-10)
+    np.testing.assert_allclose(joseph_update(P_c, H_c, R_c, nu_c, S_c, HP_c), dx, atol=1e-10)
     np.testing.assert_allclose(P_c, P_full, atol=1e-10)
     return len(nu_c)
 

@@ -254,34 +254,33 @@ def _cholesky_solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def innovation_covariance(P: np.ndarray, H: np.ndarray, R: np.ndarray):
-    """S = H P H^T + R and P H^T (innovation covariance, Groves section 3.2.2), summed over
-    the columns H touches only."""
+    """S = H P H^T + R and H P (m, n) (innovation covariance, Groves section 3.2.2), summed
+    over the columns H touches only.
+
+    H P is (P H^T)^T: row a gathers the rows of the symmetric P at H's live columns,
+    contiguous sweeps with no reduction in the innermost loop; S is summed on its upper
+    triangle and mirrored, so it is exactly symmetric.
+    """
     n = P.shape[0]
     m = H.shape[0]
     cols = _live_columns(H)
     c = cols.shape[0]
-    Hg = np.empty((m, c))  # the live columns, gathered contiguous
+    HP = np.zeros((m, n))
     for a in range(m):
         for k in range(c):
-            Hg[a, k] = H[a, cols[k]]
-    PHt = np.empty((n, m))
-    p = np.empty(c)
-    for i in range(n):
-        for k in range(c):
-            p[k] = P[i, cols[k]]
-        for a in range(m):
-            acc = 0.0
-            for k in range(c):
-                acc += p[k] * Hg[a, k]
-            PHt[i, a] = acc
+            h = H[a, cols[k]]
+            P_row = P[cols[k]]
+            for j in range(n):
+                HP[a, j] += h * P_row[j]
     S = np.empty((m, m))
     for a in range(m):
-        for b in range(m):
+        for b in range(a, m):
             acc = R[a, b]
             for k in range(c):
-                acc += Hg[a, k] * PHt[cols[k], b]
+                acc += H[a, cols[k]] * HP[b, cols[k]]
             S[a, b] = acc
-    return 0.5 * (S + S.T), PHt
+            S[b, a] = acc
+    return S, HP
 
 
 @njit(cache=True)
@@ -373,16 +372,16 @@ def _gram_factor(G: np.ndarray):
 
 @njit(cache=True)
 def joseph_update(
-    P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray
+    P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray, S: np.ndarray, HP: np.ndarray
 ) -> np.ndarray:
     """Kalman update of P in place in Joseph form; returns the error-state estimate K nu.
 
     P(+) = (I - K H) P (I - K H)^T + K R K^T (Joseph form, Groves section 3.3), expanded
-    for any gain K as P - K (P H^T)^T - (P H^T) K^T + K S K^T with S = H P H^T + R: the
-    same matrix without n x n x n products, O(n^2 m) on the upper triangle, mirrored.
+    for any gain K as P - K (H P) - (H P)^T K^T + K S K^T with S = H P H^T + R: the same
+    matrix without n x n x n products, O(n^2 m): one contiguous rank-2 sweep of P per
+    measurement row, then P averaged with its transpose.
     """
-    n, m = PHt.shape
-    HP = np.ascontiguousarray(PHt.T)  # (m, n): rows contiguous for the sweep below
+    m, n = HP.shape
     Kt = _cholesky_solve(S, HP)  # K^T = S^-1 H P
     KSt = np.zeros((m, n))  # (K S)^T = S K^T
     for a in range(m):
@@ -390,15 +389,19 @@ def joseph_update(
             s_ab = S[a, b]
             for j in range(n):
                 KSt[a, j] += s_ab * Kt[b, j]
-    for i in range(n):  # upper triangle, one contiguous sweep per row and dimension
-        for a in range(m):
-            alpha = KSt[a, i] - HP[a, i]
-            beta = Kt[a, i]
-            for j in range(i, n):
-                P[i, j] += alpha * Kt[a, j] - beta * HP[a, j]
+    for a in range(m):  # P += (K S - P H^T) K^T - K (H P), row by row
+        KS_a, HP_a, K_a = KSt[a], HP[a], Kt[a]
+        for i in range(n):
+            alpha = KS_a[i] - HP_a[i]
+            beta = K_a[i]
+            P_i = P[i]
+            for j in range(n):
+                P_i[j] += alpha * K_a[j] - beta * HP_a[j]
     for i in range(n):
         for j in range(i):
-            P[i, j] = P[j, i]
+            v = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = v
+            P[j, i] = v
     dx = np.zeros(n)
     for a in range(m):
         for i in range(n):
@@ -407,7 +410,7 @@ def joseph_update(
 
 
 @njit(cache=True)
-def downdate_factor(S: np.ndarray, PHt: np.ndarray) -> np.ndarray:
+def downdate_factor(S: np.ndarray, HP: np.ndarray) -> np.ndarray:
     """U (n, m) = P H^T L^-T for S = L L^T: the covariance an update removes is U U^T.
 
     P(+) = P(-) - P H^T S^-1 H P (Groves section 3.2.2, Kalman filter step 7, which the
@@ -415,12 +418,12 @@ def downdate_factor(S: np.ndarray, PHt: np.ndarray) -> np.ndarray:
     give P(+) from P(-), where P(+) itself takes n (n + 1) / 2 (the smoother's
     covariance log, store_epoch).
     """
-    n, m = PHt.shape
+    m, n = HP.shape
     L = _cholesky(S)
     U = np.empty((n, m))
-    for i in range(n):  # U L^T = P H^T, row by row: forward substitution
+    for i in range(n):  # U L^T = P H^T = (H P)^T, row by row: forward substitution
         for a in range(m):
-            acc = PHt[i, a]
+            acc = HP[a, i]
             for b in range(a):
                 acc -= L[a, b] * U[i, b]
             U[i, a] = acc / L[a, a]
@@ -430,18 +433,18 @@ def downdate_factor(S: np.ndarray, PHt: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def gate_statistics(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray):
     """What the gate and the update need of one measurement, in one compiled call:
-    S and P H^T (innovation_covariance) and the NIS."""
-    S, PHt = innovation_covariance(P, H, R)
-    return S, PHt, normalized_innovation_squared(nu, S)
+    S and H P (innovation_covariance) and the NIS."""
+    S, HP = innovation_covariance(P, H, R)
+    return S, HP, normalized_innovation_squared(nu, S)
 
 
 @njit(cache=True)
 def apply_update(P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray, S: np.ndarray,
-                 PHt: np.ndarray, x_nav: np.ndarray, nominal: np.ndarray,
+                 HP: np.ndarray, x_nav: np.ndarray, nominal: np.ndarray,
                  correction: np.ndarray) -> None:  # fmt: skip
     """Joseph update of P, feedback of the estimate into the nominal state (closed loop)
     and its sum into ``correction`` (what the smoother needs), in one compiled call."""
-    dx = joseph_update(P, H, R, nu, S, PHt)
+    dx = joseph_update(P, H, R, nu, S, HP)
     inject(x_nav, nominal, dx)
     correction += dx
 
@@ -575,14 +578,14 @@ def pin_checkpoint(e: int, store) -> None:
 
 
 @njit(cache=True)
-def log_downdate(e: int, S: np.ndarray, PHt: np.ndarray, store) -> None:
+def log_downdate(e: int, S: np.ndarray, HP: np.ndarray, store) -> None:
     """Append the update's downdate factor (downdate_factor) to the covariance log of
     smoother epoch e, one row per column; pin the epoch as a checkpoint instead when the
     log is full. Nothing without a log (U_store has no rows)."""
     U_store, cursor = store[U_STORE], store[CURSOR]
     if U_store.shape[0] == 0:
         return
-    U = downdate_factor(S, PHt)
+    U = downdate_factor(S, HP)
     m = U.shape[1]
     if cursor[0] + m > U_store.shape[0]:
         pin_checkpoint(e, store)

@@ -66,7 +66,7 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
             if c:
                 code[j] = c
                 continue
-            S, PHt, nis = gate_statistics(P, H_c, R_c, nu_c)
+            S, HP, nis = gate_statistics(P, H_c, R_c, nu_c)
             nis += residual  # what compression set aside (eskf.compress_measurement)
             nis_out[j] = nis
             others = -np.inf  # the latest refusal of another stream
@@ -85,10 +85,10 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
                 problem, state = covariance_problem(P, debug)  # an absurd reading inflates to inf
                 if problem:
                     return g, e_prev, j, problem, state, e
-                S, PHt = innovation_covariance(P, H_c, R_c)
+                S, HP = innovation_covariance(P, H_c, R_c)
                 reacquired[j] = True
-            log_downdate(e, S, PHt, store)
-            apply_update(P, H_c, R_c, nu_c, S, PHt, X_e[e], nominal, corrections[e])
+            log_downdate(e, S, HP, store)
+            apply_update(P, H_c, R_c, nu_c, S, HP, X_e[e], nominal, corrections[e])
             problem, state = covariance_problem(P, debug)
             if problem:
                 return g, e_prev, j, problem, state, e
