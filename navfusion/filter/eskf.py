@@ -50,6 +50,29 @@ def _sparse_entries(A: np.ndarray):
 
 
 @njit(cache=True)
+def _all_within(A: np.ndarray, tolerance: float) -> bool:
+    """Every |A_ij| <= tolerance (stops at the first that is not)."""
+    n, m = A.shape
+    for i in range(n):
+        for j in range(m):
+            if abs(A[i, j]) > tolerance:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _upper_within(M: np.ndarray, coef: float, sd: np.ndarray, tolerance: float) -> bool:
+    """Every |coef M_ij| <= tolerance sd_i sd_j on the upper triangle (stops at the first
+    that is not)."""
+    n = M.shape[0]
+    for i in range(n):
+        for j in range(i, n):
+            if abs(coef * M[i, j]) > tolerance * sd[i] * sd[j]:
+                return False
+    return True
+
+
+@njit(cache=True)
 def _series(F: np.ndarray, q: np.ndarray, dt: float):
     """Phi = exp(F dt) and Qd = int_0^dt exp(F s) Q exp(F s)^T ds by their Taylor series.
 
@@ -79,36 +102,37 @@ def _series(F: np.ndarray, q: np.ndarray, dt: float):
         Qd[i, i] = q[i] * dt
     coef = dt
     for k in range(1, MAX_TERMS + 1):
-        # term <- (F dt / k) @ term and FM <- F M, over F's non-zeros; rows contiguous
+        # term <- (F dt / k) @ term and FM <- F M, over F's non-zeros, row by row
         nxt[:, :] = 0.0
         FM[:, :] = 0.0
         s = dt / k
         for e in range(nnz):
             i, j, f = rows[e], cols[e], vals[e]
             a = f * s
+            nxt_i, term_j, FM_i, M_j = nxt[i], term[j], FM[i], M[j]
             for c in range(n):
-                nxt[i, c] += a * term[j, c]
-                FM[i, c] += f * M[j, c]
+                nxt_i[c] += a * term_j[c]
+            for c in range(n):
+                FM_i[c] += f * M_j[c]
         term, nxt = nxt, term
         coef *= dt / (k + 1)
-        done = k >= MIN_TERMS
         for i in range(n):
+            Phi_i, term_i = Phi[i], term[i]
             for c in range(n):
-                t_ic = term[i, c]
-                Phi[i, c] += t_ic
-                if done and abs(t_ic) > PHI_TOLERANCE:
-                    done = False
-        for i in range(n):
-            sd[i] = np.sqrt(abs(Qd[i, i]))
+                Phi_i[c] += term_i[c]
+        # converged when this term moves no entry beyond its tolerance: tested apart from
+        # the sums, which then stay branch-free, and only until one entry fails
+        done = k >= MIN_TERMS and _all_within(term, PHI_TOLERANCE)
+        if done:
+            for i in range(n):
+                sd[i] = np.sqrt(abs(Qd[i, i]))  # the variances before this term
         for i in range(n):  # M <- F M + (F M)^T, upper triangle, then mirrored
             for c in range(i, n):
                 m_ic = FM[i, c] + FM[c, i]
                 M[i, c] = m_ic
                 M[c, i] = m_ic
                 Qd[i, c] += coef * m_ic
-                if done and abs(coef * m_ic) > QD_TOLERANCE * sd[i] * sd[c]:
-                    done = False
-        if done:
+        if done and _upper_within(M, coef, sd, QD_TOLERANCE):
             break
     for i in range(n):
         for c in range(i):
