@@ -147,7 +147,7 @@ def main() -> None:
             floor, n_states = floor_of(folder, args.filter)
             print(f"{args.filter}: {n_states} states; floor {floor:.3f} s "
                   f"({1e6 * floor / n_imu:.2f} us/IMU sample)")  # fmt: skip
-            run_pass(folder, args.filter, False)  # warm numba's cache
+            run_pass(folder, args.filter, True)  # warm numba's cache, smoother included
             print(header)
             for smooth in (False, True):
                 # best of the repeats: the time the work takes, not the machine's other load
