@@ -224,6 +224,28 @@ def test_smoother_threads_must_be_a_positive_whole_number(threads):
         process(synthetic_mission(duration=5.0), filter="ins-dvl", smooth=True, threads=threads)
 
 
+def test_a_failing_replay_thread_stops_the_smoother_with_its_error(monkeypatch):
+    """An error in a batch replayed on a worker thread (here a P(-) that is not positive
+    definite) reaches the caller; nothing waits for the batches still in flight."""
+    from navfusion.filter import smoother
+
+    calls = []
+
+    def replay(*args):
+        calls.append(args[5][0])
+        if len(calls) == 3:
+            raise np.linalg.LinAlgError("Matrix is not positive definite")
+        return real(*args)
+
+    real = smoother._replay
+    monkeypatch.setattr(smoother, "_replay", replay)
+    monkeypatch.setattr(smoother, "BATCH_EPOCHS", 20)
+    mission = synthetic_mission(duration=60.0, rate=50.0, streams=("dvl", "depth"))
+    with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
+        process(mission, filter="ins-dvl", smooth=True, threads=2)
+    assert len(calls) >= 3
+
+
 def test_imu_arrays_are_read_only_views_of_a_read_mission(tmp_path):
     """A mission read from disk lends the filter its IMU columns: nothing copied, and the
     filter cannot write into the user's table."""
