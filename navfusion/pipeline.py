@@ -113,9 +113,10 @@ def process(
     ``threads``: how many threads the smoother replays the forward pass's covariances on
     (default one per core; navfusion.filter.smoother.rts_segments).
 
-    BLAS runs single-threaded inside: the filter's matrices are small (20-90 states), so
-    threads gain nothing, and when campaign workers already occupy every core they
-    oversubscribe it (an 83x83 product was seen 230x slower on a loaded 2-core machine).
+    BLAS runs single-threaded inside (the smoother's threads each replay whole blocks):
+    the filter's matrices are small (20-90 states), so BLAS threads gain nothing, and when
+    campaign workers already occupy every core they oversubscribe it (an 83x83 product
+    was seen 230x slower on a loaded 2-core machine).
     """
     with threadpool_limits(limits=1, user_api="blas"):
         return _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)

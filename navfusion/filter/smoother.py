@@ -30,7 +30,7 @@ from __future__ import annotations
 import os
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
-from queue import Queue
+from queue import LifoQueue
 
 import numpy as np
 from numba import njit
@@ -231,7 +231,8 @@ def rts_segments(restarts, X_e, means, t, epoch_index, store, corrections, q, au
 
             batches = _batches(starts, ends)[::-1]  # the recursion runs from the end
             size = max(ends[last - 1] - starts[first] for first, last in batches)
-            free = Queue()  # buffers reused: fresh ones cost page faults the size of them
+            # buffers reused, the last returned first (warm): fresh ones cost page faults
+            free = LifoQueue()
             for _ in range(threads + 2):  # batches in flight: ``threads`` ahead and one in use
                 free.put(tuple(np.empty((size, n, n)) for _ in range(3)))
 
@@ -261,7 +262,6 @@ def _ahead(pool, fn, items, depth):
     """fn(item) for the items in order, computed on ``pool`` at most ``depth`` items ahead
     of the one consumed (which bounds the buffers held)."""
     pending = deque()
-    items = iter(items)
     for item in items:
         pending.append(pool.submit(fn, item))
         if len(pending) > depth:
