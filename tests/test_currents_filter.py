@@ -164,8 +164,9 @@ def test_gauss_markov_layers():
 def test_estuary_filter_meets_the_calm_run_goal():
     """tamar-runs through filters/full-estuary: the forward filter's current within
     0.02 m/s std of the truth on every NED axis in the calm runs 1 and 6, and better
-    than the calm-water model's there (benchmarks/currents.py --part tamar prints all
-    nine runs)."""
+    than the calm-water model's there; within 0.05 m/s in run 2, whose yaw deviation
+    passes 8 deg (20 deg in a cross-current), where the calm-water model errs by more
+    (benchmarks/currents.py --part tamar prints all nine runs)."""
     from navfusion.metrics import current_errors
 
     mission = simulate("tamar-runs")
@@ -176,11 +177,11 @@ def test_estuary_filter_meets_the_calm_run_goal():
     )
     for name, config in (("estuary", "full-estuary"), ("calm", calm)):
         filt = process(mission, config).currents.query("method == 'filter'")
-        for r in (0, 5):
+        for r, goal in ((0, 0.02), (5, 0.02), (1, 0.05)):
             a, b = runs[r]
             err = current_errors(filt[(filt["t"] >= a) & (filt["t"] <= b)], truth)
             std = [err[x]["std"] for x in "ned"]
             if name == "estuary":
-                assert max(std) <= 0.02, (r + 1, std)
+                assert max(std) <= goal, (r + 1, std)
             else:
-                assert max(std) > 0.02, (r + 1, std)
+                assert max(std) > goal, (r + 1, std)

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from navfusion.aiding import _mass_ratios, _model_velocity, vehicle_params
-from navfusion.aiding.force_balance import force_balance, kinematic_acceleration
+from navfusion.aiding.force_balance import force_balance, inertial_acceleration
 from navfusion.currents.wvam import ned_to_body
 from navfusion.errors import MissionError
 from navfusion.filter.config import load_filter, parse_filter
 from navfusion.filter.mission_fit import fit_to_mission
 from navfusion.metrics import interpolate_to
-from navfusion.model import load_params, trim_velocity
+from navfusion.model import load_params, simulate_calm_water, trim_velocity
 from navfusion.model.three_dof import acceleration, stack_inputs
 from navfusion.sim.scenario import ScenarioSpec, simulate
 
@@ -42,11 +42,13 @@ def _f_u(params, u, inputs_row):
 
 def _balance(params, inputs, du_dt, dv_dt=0.0, sway_ratio=0.0, v0=0.0, dw_dt=0.0,
              heave_ratio=0.0):  # fmt: skip
+    """The balance without rotation, where the acceleration over ground in body axes is
+    the rate of change of the body velocity."""
     n = len(inputs)
     t = 0.1 * np.arange(n)
+    a_b = np.tile([du_dt, dv_dt, dw_dt], (n, 1))
     return force_balance(params, t, inputs, np.full(n, 1.5), np.full(n, v0), np.zeros(n),
-                         np.full(n, du_dt), np.full(n, dv_dt), np.full(n, dw_dt), 0.99,
-                         sway_ratio, heave_ratio)  # fmt: skip
+                         a_b, np.zeros((n, 3)), 0.99, sway_ratio, heave_ratio)  # fmt: skip
 
 
 def test_surge_root_is_the_trim_in_steady_flight_and_balances_an_acceleration():
@@ -83,8 +85,9 @@ def test_water_forced_sway_follows_the_water_partly():
     dv_dt[20] = np.nan
     t = 0.1 * np.arange(n)
     zeros = np.zeros(n)
-    _, v, _ = force_balance(params, t, rows, np.full(n, 1.5), zeros, zeros, zeros, dv_dt,
-                            zeros, 0.99, 0.55)  # fmt: skip
+    _, v, _ = force_balance(params, t, rows, np.full(n, 1.5), zeros, zeros,
+                            np.column_stack([zeros, dv_dt, zeros]), np.zeros((n, 3)), 0.99,
+                            0.55)  # fmt: skip
     assert np.isfinite(v).all() and v[21] == 0.0 and v[22] < 0.0
 
 
@@ -107,23 +110,40 @@ def test_water_forced_heave_integrates_its_own_row():
     assert np.all(np.isfinite(w))
 
 
-def test_kinematic_acceleration_removes_gravity_and_rotation():
+def test_inertial_acceleration_removes_gravity():
     g = 9.81
     roll, pitch = np.radians([0.0, 5.0, -20.0]), np.radians([0.0, 10.0, -25.0])
-    v_b = np.array([[2.0, 0.0, 0.0], [2.0, 0.3, 0.1], [2.0, -0.2, 0.05]])
-    omega_b = np.array([[0.0, 0.0, 0.0], [0.01, 0.02, 0.05], [-0.02, 0.01, -0.03]])
-    p, q, r = omega_b.T
-    u, v, w = v_b.T
-    # at constant velocity over ground the accelerometer reads rotation and gravity only
-    f_x = g * np.sin(pitch) + q * w - r * v
-    f_y = -g * np.sin(roll) * np.cos(pitch) + r * u - p * w
-    f_z = -g * np.cos(roll) * np.cos(pitch) + p * v - q * u
-    f_b = np.column_stack([f_x, f_y, f_z])
-    for rate in kinematic_acceleration(f_b, roll, pitch, g, v_b, omega_b):
-        np.testing.assert_allclose(rate, 0.0, atol=1e-12)
-    rates = kinematic_acceleration(f_b + [0.1, -0.2, 0.05], roll, pitch, g, v_b, omega_b)
-    for rate, expected in zip(rates, (0.1, -0.2, 0.05), strict=True):
-        np.testing.assert_allclose(rate, expected)
+    # at rest over ground the accelerometer reads gravity's reaction only
+    f_b = np.column_stack([g * np.sin(pitch), -g * np.sin(roll) * np.cos(pitch),
+                           -g * np.cos(roll) * np.cos(pitch)])  # fmt: skip
+    np.testing.assert_allclose(inertial_acceleration(f_b, roll, pitch, g), 0.0, atol=1e-12)
+    a_b = inertial_acceleration(f_b + [0.1, -0.2, 0.05], roll, pitch, g)
+    np.testing.assert_allclose(a_b, np.tile([0.1, -0.2, 0.05], (3, 1)), atol=1e-12)
+
+
+def test_a_uniform_current_leaves_a_turn_at_its_calm_water_velocity():
+    """Galilean invariance: in a steady turn through a uniform current the vehicle's
+    velocity through water is its calm-water one. Its velocity over ground,
+    nu_r + C_bn^T c, turns in body axes, but the acceleration over ground is
+    a = omega x nu_r whatever c is: the balance, which subtracts omega x nu_r, stays at
+    the calm-water surge and sway. Subtracting omega x nu over ground instead would
+    leave m omega x nu_c, here 0.1 * 0.5 = 0.05 m/s^2 in surge."""
+    params = load_params("gavia-3dof")
+    n = 600
+    t = 0.1 * np.arange(n)
+    # rpm, theta, q, qdot, r, rdot: a level turn at 0.1 rad/s
+    inputs = [np.full(n, x) for x in (700.0, 0.0, 0.0, 0.0, 0.1, 0.0)]
+    u, v, w = simulate_calm_water(params, t, *inputs)
+    nu_r = np.array([u[-1], v[-1], w[-1]])  # steady by the end
+    omega_b = np.array([0.0, 0.0, 0.1])
+    assert abs(nu_r[1]) > 0.01  # the turn's sideslip
+    rows = stack_inputs(*inputs)
+    a_b = np.tile(np.cross(omega_b, nu_r), (n, 1))
+    u_fb, v_fb, w_fb = force_balance(params, t, rows, u, np.full(n, nu_r[1]),
+                                     np.full(n, nu_r[2]), a_b, np.tile(omega_b, (n, 1)),
+                                     70.0 / 70.746, 0.55)  # fmt: skip
+    np.testing.assert_allclose(u_fb, nu_r[0], atol=1e-6)
+    np.testing.assert_allclose(v_fb, nu_r[1], atol=1e-6)
 
 
 def test_surge_and_heave_choices_are_validated():

@@ -16,7 +16,7 @@ from navfusion.aiding.base import Aid
 from navfusion.aiding.current_fix import CurrentFixAid
 from navfusion.aiding.depth import DepthAid
 from navfusion.aiding.dvl import DvlAid, bottom_lock
-from navfusion.aiding.force_balance import kinematic_acceleration
+from navfusion.aiding.force_balance import inertial_acceleration
 from navfusion.aiding.gnss import GnssAid
 from navfusion.aiding.model_velocity import (
     ModelVelocityAid,
@@ -26,7 +26,6 @@ from navfusion.aiding.model_velocity import (
 )
 from navfusion.aiding.usbl import UsblAid
 from navfusion.catalog import entry_path, read_toml
-from navfusion.currents.wvam import ned_to_body
 from navfusion.earth import normal_gravity
 from navfusion.errors import MissionError
 from navfusion.filter.config import FilterConfig
@@ -167,26 +166,24 @@ def require_damping(params, source) -> None:
 
 
 def _kinematics(mission, config, imu, gyro, accel, inputs):
-    """Kinematic surge, sway and heave accelerations on the model-input grid
-    (force_balance.kinematic_acceleration), with attitude, position and velocity over
-    ground from a forward pass of this filter with the calm-water surge: the INS's roll
-    and pitch, good to 0.01 deg, where the navlog's are not."""
+    """The acceleration over ground in body axes and the body rate on the model-input
+    grid (force_balance.inertial_acceleration), with roll, pitch and position from a
+    forward pass of this filter with the calm-water surge: the INS's roll and pitch,
+    good to 0.01 deg, where the navlog's are not."""
     from navfusion.pipeline import process
 
     calm = config.with_aid("model_velocity", surge="calm_water", heave="calm_water")
     first = process(mission, calm).solution
     t = inputs[0]
-    at = {k: np.interp(t, first["t"], first[k]) for k in ("lat", "depth", "vn", "ve", "vd")}
+    lat, depth = (np.interp(t, first["t"], first[k]) for k in ("lat", "depth"))
     roll, pitch = (np.radians(np.interp(t, first["t"], first[k])) for k in ("roll", "pitch"))
-    yaw = np.interp(t, first["t"], np.unwrap(np.radians(first["yaw"].to_numpy(float))))
-    v_b = ned_to_body(roll, pitch, yaw, np.column_stack([at["vn"], at["ve"], at["vd"]]))
-    height = mission.settings.datum.height - at["depth"]
-    g_down = np.array([normal_gravity(lat, h)[2]
-                       for lat, h in zip(np.radians(at["lat"]), height, strict=True)])  # fmt: skip
+    height = mission.settings.datum.height - depth
+    g_down = np.array([normal_gravity(la, h)[2]
+                       for la, h in zip(np.radians(lat), height, strict=True)])  # fmt: skip
     t_imu = imu["t"].to_numpy(float)
     _, f_b = block_means(t_imu, accel)
     _, omega_b = block_means(t_imu, gyro)
-    return kinematic_acceleration(f_b, roll, pitch, g_down, v_b, omega_b)
+    return inertial_acceleration(f_b, roll, pitch, g_down), omega_b
 
 
 def _mass_ratios(mission, config, params) -> tuple[float, float, float]:

@@ -119,12 +119,12 @@ class ModelVelocityAid(Aid):
     @classmethod
     def from_inputs(cls, params: ThreeDofParams, inputs, rate: float, balance=None, **kwargs):
         """Run the calm-water model over the inputs and sample it at the multiples of
-        1/rate s inside them. ``balance`` = (du_dt, dv_dt, dw_dt, surge_ratio,
-        sway_ratio, heave_ratio, surge_sigma) takes the surge from the force balance and
-        the sway and heave from the water-forced model (navfusion.aiding.force_balance;
-        a ratio of 0 keeps that axis calm-water) with the kinematic accelerations on the
-        input grid, keeping the calm-water surge (and sigma) where the balance has no
-        root."""
+        1/rate s inside them. ``balance`` = (a_b, omega_b, surge_ratio, sway_ratio,
+        heave_ratio, surge_sigma) takes the surge from the force balance and the sway and
+        heave from the water-forced model (navfusion.aiding.force_balance; a ratio of 0
+        keeps that axis calm-water) with the acceleration over ground in body axes and the
+        body rate on the input grid, keeping the calm-water surge (and sigma) where the
+        balance has no root."""
         u, v, w = simulate_calm_water(params, *inputs)
         t = inputs[0]
         # on whole multiples of 1/rate of the mission clock, where the other aids' samples
