@@ -7,8 +7,10 @@ USBL 0.1 Hz, forward and forward + RTS smoothing, against a compiled floor.
 The missions are the dvl-survey scenario with a USBL added, simulated once at the longest
 length, cut to each length and cached as parquet in a temporary folder for the run. Each
 pass runs in a fresh process (after a warm-up run that fills numba's cache) so that its
-peak memory is its own; each row is the best wall time of ``--repeats`` passes (and the
-largest memory): the shared machine's other load only ever adds time. Prints wall time,
+peak memory is its own. ``--repeats`` rounds each run every length's floor, forward and
+forward + RTS pass in turn, so that a drift of the shared machine's speed reaches every
+row alike; each row is the best wall time of the rounds (and the largest memory): the
+machine's other load only ever adds time. Prints wall time,
 real-time factor, microseconds per IMU sample, peak resident memory and the wall time as
 a multiple of the floor (benchmarks/floor.py: the same strapdown and the same blockwise
 Phi P Phi^T + Qd at the filter's covariance interval with its state count for the
@@ -119,7 +121,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, nargs="+", default=[15.0, 60.0, 240.0])
     parser.add_argument("--filter", default="full")
-    parser.add_argument("--repeats", type=int, default=3, help="passes per row; best time")
+    parser.add_argument("--repeats", type=int, default=3, help="rounds; each row is its best time")
     parser.add_argument("--transition-store-mb", type=float, default=None,
                         help="forward.TRANSITION_STORE_MB for the passes")  # fmt: skip
     args = parser.parse_args()
@@ -127,41 +129,54 @@ def main() -> None:
     started = time.perf_counter()
     full = simulate(speed_mission(lengths[-1]))
     print(f"simulated {lengths[-1]:.0f} min in {time.perf_counter() - started:.0f} s")
-    results = {}
+    results: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
-        header = (
-            f"{'length':>7} {'pass':20s} {'wall s':>7} {'RTF':>7} {'us/IMU':>7} "
-            f"{'peak MB':>8} {'+MB':>6} {'x floor':>8} {'load s':>6}"
-        )
+        folders, info = {}, {}
         for minutes in lengths:
             mission = cut(full, minutes * 60.0)
-            folder = str(Path(tmp) / f"mission-{minutes:g}")
-            save_mission(mission, folder, format="parquet")
+            folders[minutes] = str(Path(tmp) / f"mission-{minutes:g}")
+            save_mission(mission, folders[minutes], format="parquet")
             imu = mission.get("imu")
-            n_imu = len(imu)
             duration = float(imu["t"].iloc[-1] - imu["t"].iloc[0])
+            info[minutes] = (len(imu), duration)
             counts = ", ".join(
                 f"{len(mission.get(s))} {s}" for s in ("dvl", "adcp", "depth", "usbl")
             )
-            print(f"\n{duration / 60:.1f} min: {n_imu} IMU samples, {counts} rows")
-            floor, n_states = floor_of(folder, args.filter)
-            print(f"{args.filter}: {n_states} states; floor {floor:.3f} s "
-                  f"({1e6 * floor / n_imu:.2f} us/IMU sample)")  # fmt: skip
-            run_pass(folder, args.filter, True)  # warm numba's cache, smoother included
-            print(header)
+            print(f"{duration / 60:.1f} min: {len(imu)} IMU samples, {counts} rows")
+        run_pass(folders[lengths[0]], args.filter, True)  # warm numba's cache, smoother included
+        # the rounds interleave the lengths and the floor: the shared machine's speed
+        # drifts by tens of per cent over minutes, and a ratio of two figures is only
+        # meaningful when both saw the same machine
+        for _ in range(args.repeats):
+            for minutes in lengths:
+                floor, n_states = floor_of(folders[minutes], args.filter)
+                results.setdefault((minutes, "floor"), []).append((floor,))
+                for smooth in (False, True):
+                    results.setdefault((minutes, smooth), []).append(
+                        run_pass(folders[minutes], args.filter, smooth, args.transition_store_mb)
+                    )
+        print(f"\n{args.filter}: {n_states} states; each row the best of {args.repeats} rounds")
+        print(
+            f"{'length':>7} {'pass':20s} {'wall s':>7} {'RTF':>7} {'us/IMU':>7} "
+            f"{'peak MB':>8} {'+MB':>6} {'x floor':>8} {'load s':>6}"
+        )
+        best = {key: min(p[0] for p in passes) for key, passes in results.items()}
+        for minutes in lengths:
+            n_imu, duration = info[minutes]
+            floor = best[minutes, "floor"]
+            print(f"{minutes:5.0f} m {'floor':20s} {floor:7.3f} {duration / floor:7.0f} "
+                  f"{1e6 * floor / n_imu:7.2f}")  # fmt: skip
             for smooth in (False, True):
-                # best of the repeats: the time the work takes, not the machine's other load
-                passes = [run_pass(folder, args.filter, smooth, args.transition_store_mb)
-                          for _ in range(args.repeats)]  # fmt: skip
-                wall = min(p[0] for p in passes)
+                passes = results[minutes, smooth]
+                wall = best[minutes, smooth]
                 peak_mb, added_mb, load = (max(p[i] for p in passes) for i in (1, 2, 3))
-                results[minutes, smooth] = wall
                 label = "forward + smoothing" if smooth else "forward"
                 print(
                     f"{minutes:5.0f} m {label:20s} {wall:7.2f} {duration / wall:7.0f} "
                     f"{1e6 * wall / n_imu:7.2f} {peak_mb:8.0f} {added_mb:6.0f} "
                     f"{wall / floor:8.2f} {load:6.2f}"
                 )
+        results = best
     if 60.0 in lengths and lengths[-1] > 60.0:
         ratio = lengths[-1] / 60.0
         for smooth in (False, True):
