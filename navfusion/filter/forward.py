@@ -299,7 +299,9 @@ class ForwardPass:
         for a, (aid, gate) in enumerate(zip(aids, gates, strict=True)):
             rows = s.aid == a
             dof[rows] = aid.row_dof(s.row[rows])
-            threshold[rows] = chi2.ppf(gate.probability, dof[rows])
+            # a few distinct dimensions among thousands of rows: one quantile for each
+            levels, which = np.unique(dof[rows], return_inverse=True)
+            threshold[rows] = chi2.ppf(gate.probability, levels)[which]
         # an update logs at most as many rows as it has dimensions or states
         self.store.size_log(int(np.minimum(dof, self.P.shape[0]).sum()))
         self.code = np.full(M, NOT_RUN, np.int64)
