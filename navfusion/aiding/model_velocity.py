@@ -139,8 +139,11 @@ class ModelVelocityAid(Aid):
             u_fb = np.interp(ts, t, u_fb)
             solved = np.isfinite(u_fb)
             nu[solved, 0] = u_fb[solved]
-            nu[:, 1] = np.interp(ts, t, v_fb)
-            nu[:, 2] = np.interp(ts, t, w_fb)
+            # an axis whose ratio is 0 stayed calm-water: nu already holds it
+            if sway_ratio > 0.0:
+                nu[:, 1] = np.interp(ts, t, v_fb)
+            if heave_ratio > 0.0:
+                nu[:, 2] = np.interp(ts, t, w_fb)
             sigma = kwargs["sigma"]
             kwargs["surge_variance"] = np.where(solved, surge_sigma**2, sigma**2)
         # a simulation that left any physical speed has diverged: those samples are
