@@ -8,7 +8,8 @@
   with the run's averaged yaw and pitch deviations (layout of the WVAM paper's Table 1
   and Figure 7): the filter at every output epoch, at the ADCP's ensembles
   (filter@adcp) and smoothed (filter-smooth), and the same filter with the calm-water
-  model's surge, sway and heave (filter-calm).
+  model's surge, sway and heave (filter-calm); then whether the forward and smoothed
+  filter meet issue 4's goals (0.02 m/s in the calm runs, 0.05 where deviations pass 8 deg).
 - midwater: drift over the dvl_no_lock dropout of midwater-dvl-loss (accumulated inside
   the window, navfusion.metrics.accuracy_report) for full, full without the navlog-derived
   WVAM/observer currents, ins-dvl, model aid without current states and ins-depth,
@@ -48,6 +49,7 @@ from navfusion.model import least_squares_fit, output_floor, settling_time  # no
 from navfusion.pipeline import process  # noqa: E402
 from navfusion.sim.scenario import ScenarioSpec, load_scenario, simulate  # noqa: E402
 
+CALM_RUNS = (1, 6)  # tamar-runs' slack-water runs, about 0.25 m/s (scenarios/tamar-runs.toml)
 PAPERS = (
     "papers: WVAM SE 0.068 / 0.017 / 0.045 m/s (body x, y, z; WVAM paper Table 1), "
     "observer std 0.094 / 0.066 / 0.032 m/s (observer paper Table 5); goal <= 0.02 m/s std "
@@ -121,6 +123,26 @@ def tamar(out: dict) -> None:
                   + " / ".join(f"{v:.3f}" for v in se) + "   "
                   + " / ".join(f"{v:.3f}" for v in sd))  # fmt: skip
     out["tamar"] = rows
+    goals(rows)
+
+
+def goals(rows) -> None:
+    """Issue 4's goals for the forward filter and the smoothed one: the largest std of
+    the three axes against 0.02 m/s in the calm runs and 0.05 m/s where the averaged yaw
+    or pitch deviation passes 8 deg."""
+    print("goals (largest std of n / e / d):")
+    for r in rows:
+        if r["method"] not in ("filter", "filter-smooth"):
+            continue
+        if r["run"] in CALM_RUNS:
+            goal, why = 0.02, "calm run"
+        elif max(r["yaw_dev"], r["pitch_dev"]) > 8.0:
+            goal, why = 0.05, "deviation > 8 deg"
+        else:
+            continue
+        worst = max(r["std"])
+        print(f"  run {r['run']} ({why}) {r['method']:<13} {worst:.3f} <= {goal}: "
+              f"{'met' if worst <= goal else 'NOT met'}")  # fmt: skip
 
 
 def window_drift(sol) -> dict:
