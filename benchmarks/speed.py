@@ -129,7 +129,7 @@ def main() -> None:
     started = time.perf_counter()
     full = simulate(speed_mission(lengths[-1]))
     print(f"simulated {lengths[-1]:.0f} min in {time.perf_counter() - started:.0f} s")
-    results: dict = {}
+    results: dict = {}  # (minutes, pass) -> every round's figures
     with tempfile.TemporaryDirectory() as tmp:
         folders, info = {}, {}
         for minutes in lengths:
@@ -176,12 +176,11 @@ def main() -> None:
                     f"{1e6 * wall / n_imu:7.2f} {peak_mb:8.0f} {added_mb:6.0f} "
                     f"{wall / floor:8.2f} {load:6.2f}"
                 )
-        results = best
     if 60.0 in lengths and lengths[-1] > 60.0:
         ratio = lengths[-1] / 60.0
         for smooth in (False, True):
             label = "forward + smoothing" if smooth else "forward"
-            scale = results[lengths[-1], smooth] / results[60.0, smooth]
+            scale = best[lengths[-1], smooth] / best[60.0, smooth]
             print(f"{label}: {lengths[-1]:.0f} min / 60 min = {scale:.2f} (linear: {ratio:.2f})")
 
 

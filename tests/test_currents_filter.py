@@ -161,7 +161,7 @@ def test_gauss_markov_layers():
 
 
 @pytest.mark.slow
-def test_estuary_filter_meets_the_calm_run_goal():
+def test_estuary_filter_meets_the_tamar_goals():
     """tamar-runs through filters/full-estuary: the forward filter's current within
     0.02 m/s std of the truth on every NED axis in the calm runs 1 and 6, and better
     than the calm-water model's there; within 0.05 m/s in run 2, whose yaw deviation
