@@ -57,40 +57,42 @@ def _gain(B: np.ndarray, P_prior: np.ndarray) -> np.ndarray:
     correlation-scaled P(-).
 
     The variances span 1e-16 (gyro bias, rad^2/s^2) to 1e2 (position, m^2); scaling by
-    the standard deviations keeps the factorization well conditioned.
+    the standard deviations keeps the factorization well conditioned. With r = 1 /
+    sqrt(diag P(-)) and R = diag(r): P(-)^-1 B = R (R P(-) R)^-1 (R B).
     """
     n = P_prior.shape[0]
-    d = np.sqrt(np.diag(P_prior))
+    r = np.empty(n)
+    for i in range(n):
+        r[i] = 1.0 / np.sqrt(P_prior[i, i])
     Pn = np.empty_like(P_prior)
+    Y = np.empty_like(B)
     for i in range(n):
         for j in range(n):
-            Pn[i, j] = P_prior[i, j] / (d[i] * d[j])
+            Pn[i, j] = P_prior[i, j] * (r[i] * r[j])
+            Y[i, j] = B[i, j] * r[i]
     L = np.linalg.cholesky(Pn)
-    B = B.copy()
-    for i in range(n):
-        B[i, :] /= d[i]
-    # forward then backward substitution: L L^T Y = B
+    # forward then backward substitution: L L^T Y <- R B
     for i in range(n):
         for k in range(i):
             lik = L[i, k]
             for c in range(n):
-                B[i, c] -= lik * B[k, c]
+                Y[i, c] -= lik * Y[k, c]
         inv = 1.0 / L[i, i]
         for c in range(n):
-            B[i, c] *= inv
+            Y[i, c] *= inv
     for i in range(n - 1, -1, -1):
         for k in range(i + 1, n):
             lki = L[k, i]
             for c in range(n):
-                B[i, c] -= lki * B[k, c]
+                Y[i, c] -= lki * Y[k, c]
         inv = 1.0 / L[i, i]
         for c in range(n):
-            B[i, c] *= inv
+            Y[i, c] *= inv
+    A = np.empty_like(B)
     for i in range(n):
-        inv = 1.0 / d[i]
         for c in range(n):
-            B[i, c] *= inv
-    return B.T.copy()
+            A[c, i] = Y[i, c] * r[i]
+    return A
 
 
 @njit(cache=True)
@@ -169,16 +171,25 @@ def _recursion(j0, j1, b, post, prior, gain, kept, corrections, Ps, dxs, var) ->
     reached, the segment's last epoch, where smoothed is filtered) and is updated in place.
     """
     n = Ps.shape[0]
+    D, AD, ADA = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
     for j in range(j1 - 1, j0 - 1, -1):
         i = j - j0
         if j == b - 1:
             Ps[:] = post[i]
             dxs[j] = 0.0
         else:
-            A = gain[i]
+            A, P_prior, P_post = gain[i], prior[i], post[i]
             dxs[j] = A @ (dxs[j + 1] + corrections[kept[j + 1]])
-            S = post[i] + A @ (Ps - prior[i]) @ A.T
-            Ps[:] = 0.5 * (S + S.T)
+            for r in range(n):
+                for c in range(n):
+                    D[r, c] = Ps[r, c] - P_prior[r, c]
+            np.dot(A, D, AD)
+            np.dot(AD, A.T, ADA)
+            for r in range(n):  # P^s = P(+) + A D A^T, made exactly symmetric
+                for c in range(r, n):
+                    v = P_post[r, c] + 0.5 * (ADA[r, c] + ADA[c, r])
+                    Ps[r, c] = v
+                    Ps[c, r] = v
         for r in range(n):
             var[j, r] = Ps[r, r]
 
