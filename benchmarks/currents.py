@@ -14,9 +14,11 @@
   the window, navfusion.metrics.accuracy_report) for full, full without the navlog-derived
   WVAM/observer currents, ins-dvl, model aid without current states and ins-depth,
   forward and smoothed; the error budget from the filter's own covariance (the velocity
-  sigma when the surface GNSS ends, times the unaided time) and full without the
-  scenario's turbulence; then full over N seeds (default 12, two processes), since one
-  seed's figure is one draw from the spread the covariance predicts.
+  sigma when the surface GNSS ends, times the unaided time, and the one-sigma at the
+  window's end with the IMU's errors, the current's change or both removed from the
+  filter's model) and full without the scenario's turbulence; then full over N seeds
+  (default 12, two processes), since one seed's figure is one draw from the spread the
+  covariance predicts.
 - tactical: the same window of midwater-dvl-loss-tactical with full, and its N seeds.
 - rls: RLS over the first DVL-locked minutes of tamar-runs against the batch least-squares
   values of the same data, with the identification error.
@@ -59,14 +61,15 @@ PAPERS = (
 
 def variant(base: str, drop=(), name=None, **tables):
     """A catalogue filter with tables removed ("aiding.wvam") or entries replaced
-    (states={"current": {...}}, aiding={...})."""
+    (states={"current": {...}}, aiding={...}, imu={"bias_scale": 0.1})."""
     data = read_toml(entry_path("filters", base))
     for key in drop:
         table, entry = key.split(".")
         data[table].pop(entry, None)
     for table, entries in tables.items():
         for key, value in entries.items():
-            data[table][key] = {**data[table].get(key, {}), **value}
+            merged = {**data[table].get(key, {}), **value} if isinstance(value, dict) else value
+            data[table][key] = merged
     return parse_filter(data, f"{base}.toml", name=name or base)
 
 
@@ -214,35 +217,78 @@ def campaign(out: dict, scenario: str, seeds: int, targets: tuple[float, float])
     out[f"{scenario} seeds"] = rows
 
 
+# Covariance analysis of the descent: the filter's one-sigma with a source of error removed
+# from its model (its noise and its prior), on the same data, with every gate opened so
+# that the same measurements are fused. Only the one-sigma means anything in these runs:
+# the removed errors are still in the simulated data.
+NO_IMU = {"imu": {"noise_scale": 1e-3, "bias_scale": 1e-3}}
+NO_CURRENT_CHANGE = {"current": {"sigma": 1e-4}, "current_profile": {"random_walk": 1e-4}}
+BUDGET = {
+    "full": {},
+    "IMU noise and biases x 0.001": NO_IMU,
+    "uniform current sigma, profile walk 1e-4": {"states": NO_CURRENT_CHANGE},
+    "both": {**NO_IMU, "states": NO_CURRENT_CHANGE},
+}
+OPEN_GATE = {"gate": {"probability": 1.0 - 1e-12}}
+
+
+def budget_run(scenario: str, label: str) -> dict:
+    """One row of BUDGET (gates open, but in ``full`` itself): the horizontal velocity
+    one-sigma when the surface GNSS ends and at the window's end, and the position
+    one-sigma there [%DT], forward."""
+    mission = simulate(scenario)
+    if BUDGET[label]:
+        aids = read_toml(entry_path("filters", "full"))["aiding"]
+        config = variant("full", aiding=dict.fromkeys(aids, OPEN_GATE), **BUDGET[label])
+    else:
+        config = load_filter("full")  # as catalogued, gates and all
+    sol = process(mission, config)
+    w = window_drift(sol)
+    t_gnss = float(mission.get("gnss")["t"].max())
+    return {
+        "label": label,
+        "velocity_sigma_at_gnss_end": horizontal_sigma(sol, t_gnss, "vel"),
+        "velocity_sigma_at_window_end": horizontal_sigma(sol, w["t_end"], "vel"),
+        "forward_sigma_pct_dt": 100.0 * horizontal_sigma(sol, w["t_end"]) / w["distance_m"],
+        "final_pct_dt": w["final_pct_dt"],
+        "unaided_s": w["t_end"] - t_gnss,
+        "distance_m": w["distance_m"],
+    }
+
+
 def midwater_budget(out: dict, scenario: str) -> None:
     """What bounds the forward drift, from the filter's own covariance. The model and the
     ADCP see the vehicle's velocity only relative to the water, so the INS velocity error
-    and the part of the current uniform in depth enter them only as a sum; they differ
-    only in their dynamics (the current's ~100 s Gauss-Markov against the INS's
-    Schuler-period drift). The velocity error left when the surface GNSS ends therefore
-    integrates over the unaided descent: its one-sigma times the unaided time is a floor
-    no forward pass can go below. Beside it, ``full`` on the same descent without the
-    scenario's turbulence."""
+    and the part of the current uniform in depth enter them only as a sum. The velocity
+    error left when the surface GNSS ends integrates over the unaided descent (its
+    one-sigma times the unaided time is a floor no forward pass goes below), and in the
+    descent the velocity error grows by what tells the two apart least: the current's
+    own change (its Gauss-Markov part and the profile's random walk) and the INS's
+    (accelerometer bias unmasked as the vehicle pitches down, gyro bias through the
+    Schuler loop). BUDGET removes each from the filter's model in turn. Beside it,
+    ``full`` on the same descent without the scenario's turbulence."""
     spec, _ = load_scenario(scenario)
-    mission = simulate(scenario)
-    sol = process(mission, "full")
-    w = window_drift(sol)
-    t_gnss = float(mission.get("gnss")["t"].max())
-    sigma_v = horizontal_sigma(sol, t_gnss, "vel")
-    floor = 100.0 * sigma_v * (w["t_end"] - t_gnss) / w["distance_m"]
-    sigma_end = 100.0 * horizontal_sigma(sol, w["t_end"]) / w["distance_m"]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        rows = list(pool.map(budget_run, [scenario] * len(BUDGET), list(BUDGET)))
+    base = rows[0]
+    floor = 100.0 * base["velocity_sigma_at_gnss_end"] * base["unaided_s"] / base["distance_m"]
+    print(f"  budget: horizontal velocity 1-sigma when the surface GNSS ends "
+          f"{base['velocity_sigma_at_gnss_end']:.4f} m/s x {base['unaided_s']:.0f} s unaided "
+          f"= {floor:.2f} %DT (a floor)")  # fmt: skip
+    print("  the filter's own 1-sigma, gates open, with a source removed from its model "
+          "(a covariance analysis on the same data): velocity at GNSS end / at window end "
+          "[m/s], position at window end [%DT]")  # fmt: skip
+    for r in rows:
+        v0, v1 = r["velocity_sigma_at_gnss_end"], r["velocity_sigma_at_window_end"]
+        print(f"    {r['label']:<44} {v0:.4f} / {v1:.4f}   {r['forward_sigma_pct_dt']:.2f}")
     data = spec.model_dump()
     data["current"]["turbulence_sigma"] = [0.0, 0.0, 0.0]
     calm = window_drift(process(simulate(ScenarioSpec.model_validate(data)), "full"))
-    print(f"  budget: horizontal velocity 1-sigma when the surface GNSS ends ({t_gnss:.0f} s) "
-          f"{sigma_v:.4f} m/s, x {w['t_end'] - t_gnss:.0f} s unaided = {floor:.2f} %DT; "
-          f"the filter's 1-sigma at the window's end {sigma_end:.2f} %DT")  # fmt: skip
     print(f"  full forward on the same descent without the turbulence: "
-          f"{calm['final_pct_dt']:.2f} %DT (with it: {w['final_pct_dt']:.2f})")  # fmt: skip
+          f"{calm['final_pct_dt']:.2f} %DT (with it: {base['final_pct_dt']:.2f})")  # fmt: skip
     out[f"{scenario} budget"] = {
-        "velocity_sigma_at_gnss_end": sigma_v,
         "velocity_floor_pct_dt": floor,
-        "forward_sigma_pct_dt": sigma_end,
+        "rows": rows,
         "full_forward_without_turbulence": calm["final_pct_dt"],
     }
 
