@@ -40,7 +40,8 @@ def normal_gravity(lat: float, h: float) -> tuple[float, float, float]:
     Somigliana surface gravity (Groves eq. 2.134) with the height correction
     of eq. 2.139, including its small north component. The tuple forms here
     (normal_gravity, earth_rate, transport_rate) allocate nothing, for the strapdown
-    step; gravity_n, omega_ie_n and omega_en_n are their array forms.
+    step; gravity_n, omega_ie_n and omega_en_n are their array forms. Given arrays of lat
+    and h, it returns arrays of g_north and g_down, element by element.
     """
     s = np.sin(lat)
     s2 = s * s

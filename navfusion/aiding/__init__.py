@@ -178,8 +178,7 @@ def _kinematics(mission, config, imu, gyro, accel, inputs):
     lat, depth = (np.interp(t, first["t"], first[k]) for k in ("lat", "depth"))
     roll, pitch = (np.radians(np.interp(t, first["t"], first[k])) for k in ("roll", "pitch"))
     height = mission.settings.datum.height - depth
-    g_down = np.array([normal_gravity(la, h)[2]
-                       for la, h in zip(np.radians(lat), height, strict=True)])  # fmt: skip
+    g_down = normal_gravity(np.radians(lat), height)[2]  # compiled for arrays as well
     t_imu = imu["t"].to_numpy(float)
     _, f_b = block_means(t_imu, accel)
     _, omega_b = block_means(t_imu, gyro)
