@@ -19,7 +19,8 @@
   filter's model) and full without the scenario's turbulence; then full over N seeds
   (default 12, two processes), since one seed's figure is one draw from the spread the
   covariance predicts.
-- tactical: the same window of midwater-dvl-loss-tactical with full, and its N seeds.
+- tactical: the same window of midwater-dvl-loss-tactical with full, its budget and its N
+  seeds.
 - rls: RLS over the first DVL-locked minutes of tamar-runs against the batch least-squares
   values of the same data, with the identification error.
 
@@ -223,10 +224,11 @@ def campaign(out: dict, scenario: str, seeds: int, targets: tuple[float, float])
 # the removed errors are still in the simulated data.
 NO_IMU = {"imu": {"noise_scale": 1e-3, "bias_scale": 1e-3}}
 NO_CURRENT_CHANGE = {"current": {"sigma": 1e-4}, "current_profile": {"random_walk": 1e-4}}
+CURRENT_ROW = "uniform current sigma, profile walk 1e-4"
 BUDGET = {
     "full": {},
     "IMU noise and biases x 0.001": NO_IMU,
-    "uniform current sigma, profile walk 1e-4": {"states": NO_CURRENT_CHANGE},
+    CURRENT_ROW: {"states": NO_CURRENT_CHANGE},
     "both": {**NO_IMU, "states": NO_CURRENT_CHANGE},
 }
 OPEN_GATE = {"gate": {"probability": 1.0 - 1e-12}}
@@ -256,25 +258,26 @@ def budget_run(scenario: str, label: str) -> dict:
     }
 
 
-def midwater_budget(out: dict, scenario: str) -> None:
+def midwater_budget(out: dict, scenario: str, labels=tuple(BUDGET)) -> None:
     """What bounds the forward drift, from the filter's own covariance. The model and the
     ADCP see the vehicle's velocity only relative to the water, so the INS velocity error
     and the part of the current uniform in depth enter them only as a sum. The velocity
     error left when the surface GNSS ends integrates over the unaided descent (its
-    one-sigma times the unaided time is a floor no forward pass goes below), and in the
-    descent the velocity error grows by what tells the two apart least: the current's
-    own change (its Gauss-Markov part and the profile's random walk) and the INS's
-    (accelerometer bias unmasked as the vehicle pitches down, gyro bias through the
-    Schuler loop). BUDGET removes each from the filter's model in turn. Beside it,
+    one-sigma times the unaided time is a one-sigma drift no forward pass can beat), and
+    in the descent the velocity error grows by what tells the two apart least: the
+    current's own change (its Gauss-Markov part and the profile's random walk) and the
+    INS's (the IMU's noise and biases). BUDGET removes each from the filter's model in
+    turn (the rows ``labels``: a tactical IMU's errors are too large for a filter told
+    they are absent to stay linear, so its covariance means nothing). Beside it,
     ``full`` on the same descent without the scenario's turbulence."""
     spec, _ = load_scenario(scenario)
     with ProcessPoolExecutor(max_workers=2) as pool:
-        rows = list(pool.map(budget_run, [scenario] * len(BUDGET), list(BUDGET)))
+        rows = list(pool.map(budget_run, [scenario] * len(labels), labels))
     base = rows[0]
     floor = 100.0 * base["velocity_sigma_at_gnss_end"] * base["unaided_s"] / base["distance_m"]
     print(f"  budget: horizontal velocity 1-sigma when the surface GNSS ends "
           f"{base['velocity_sigma_at_gnss_end']:.4f} m/s x {base['unaided_s']:.0f} s unaided "
-          f"= {floor:.2f} %DT (a floor)")  # fmt: skip
+          f"= {floor:.2f} %DT (a one-sigma floor)")  # fmt: skip
     print("  the filter's own 1-sigma, gates open, with a source removed from its model "
           "(a covariance analysis on the same data): velocity at GNSS end / at window end "
           "[m/s], position at window end [%DT]")  # fmt: skip
@@ -348,6 +351,7 @@ def main() -> None:
             "full": load_filter("full"),
             "full without navlog WVAM/observer": variant("full", no_motion),
         })  # fmt: skip
+        midwater_budget(out, "midwater-dvl-loss-tactical", ("full", CURRENT_ROW))
         campaign(out, "midwater-dvl-loss-tactical", args.seeds, (1.0, 0.2))
     if "tamar" in args.part:
         tamar(out)
