@@ -71,7 +71,7 @@ def _gain(B: np.ndarray, P_prior: np.ndarray) -> np.ndarray:
             Pn[i, j] = P_prior[i, j] * (r[i] * r[j])
             Y[i, j] = B[i, j] * r[i]
     L = np.linalg.cholesky(Pn)
-    # forward then backward substitution: L L^T Y <- R B
+    # L L^T Y = R B in place: forward, then backward substitution
     for i in range(n):
         for k in range(i):
             lik = L[i, k]
