@@ -10,7 +10,7 @@ import pymap3d
 import pytest
 from PIL import Image
 
-from navfusion import __version__
+from navfusion import __version__, metrics
 from navfusion.errors import MissionError
 from navfusion.io import Mission, save_mission
 from navfusion.io.settings import MissionSettings
@@ -272,7 +272,7 @@ def test_adcp_current_adds_the_rotated_water_velocity_to_the_ground_velocity():
     adcp = pd.DataFrame({"t": np.repeat(t, 2), "direction": "down", "bin": np.tile([0, 1], 10),
                          "range": 1.0, "vx": np.nan, "vy": np.nan, "vz": np.nan})  # fmt: skip
     adcp.loc[adcp["bin"] == 1, ["vx", "vy", "vz"]] = v_b
-    current = analysis.adcp_current(adcp, solution)
+    current = metrics.adcp_current(adcp, solution)
     assert len(current) == 10
     assert current[["current_n", "current_e", "current_d"]].to_numpy() == pytest.approx(
         np.tile(CURRENT, (10, 1)), abs=1e-12

@@ -21,7 +21,6 @@ from navfusion.errors import MissionError
 from navfusion.filter.config import load_filter
 from navfusion.io.mission import Mission
 from navfusion.report.runs import Run
-from navfusion.rotation import euler_to_dcm
 
 # %DT over a distance this short is dominated by the launch error, not by drift.
 MIN_DISTANCE_M = 20.0
@@ -99,29 +98,6 @@ def _at(t: np.ndarray, solution: pd.DataFrame, column: str) -> np.ndarray:
     return np.interp(t, solution["t"].to_numpy(), solution[column].to_numpy())
 
 
-def adcp_current(adcp: pd.DataFrame, solution: pd.DataFrame) -> pd.DataFrame:
-    """Water current from the ADCP's nearest resolved bin: v_c^n = v_eb^n + C_b^n v_wb^b.
-
-    The bin gives the water's velocity relative to the vehicle in body axes; the
-    solution's velocity over ground and attitude (Groves eq. 2.22) are interpolated at
-    the ping time.
-    """
-    resolved = adcp.dropna(subset=["vx", "vy", "vz"])
-    inside = resolved["t"].between(solution["t"].iloc[0], solution["t"].iloc[-1])
-    nearest = resolved[inside].sort_values(["t", "bin"]).groupby("t", sort=True).first()
-    t = nearest.index.to_numpy(float)
-    if t.size == 0:
-        return pd.DataFrame(columns=["t", *CURRENT_COLUMNS])
-    yaw = np.interp(t, solution["t"].to_numpy(), np.unwrap(np.radians(solution["yaw"].to_numpy())))
-    roll, pitch = np.radians(_at(t, solution, "roll")), np.radians(_at(t, solution, "pitch"))
-    C_bn = np.array([euler_to_dcm(r, p, y) for r, p, y in zip(roll, pitch, yaw, strict=True)])
-    v_wb_b = nearest[["vx", "vy", "vz"]].to_numpy()
-    v_eb_n = np.column_stack([_at(t, solution, c) for c in ("vn", "ve", "vd")])
-    v_c_n = v_eb_n + np.einsum("kij,kj->ki", C_bn, v_wb_b)
-    return pd.DataFrame({"t": t, "current_n": v_c_n[:, 0], "current_e": v_c_n[:, 1],
-                         "current_d": v_c_n[:, 2]})  # fmt: skip
-
-
 def build_reference(mission: Mission | None, runs: list[Run]) -> Reference:
     """Truth, fixes, reference current and dropout windows of the mission (if any)."""
     first = min((float(r.solution["t"].iloc[0]) for r in runs), default=0.0)
@@ -135,7 +111,7 @@ def build_reference(mission: Mission | None, runs: list[Run]) -> Reference:
         ref.truth_n = metrics.truth_ned(truth, metrics.mission_datum(mission))
         ref.current, ref.current_label = truth[["t", *CURRENT_COLUMNS]], "truth"
     elif mission.get("adcp") is not None and runs:
-        ref.current = adcp_current(mission.get("adcp"), runs[0].solution)
+        ref.current = metrics.adcp_current(mission.get("adcp"), runs[0].solution)
         ref.current_label = f"ADCP nearest bin + {runs[0].label} velocity"
     return ref
 
