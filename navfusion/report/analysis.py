@@ -94,10 +94,6 @@ def position_fixes(mission: Mission) -> pd.DataFrame | None:
     return pd.concat(parts, ignore_index=True).sort_values("t") if parts else None
 
 
-def _at(t: np.ndarray, solution: pd.DataFrame, column: str) -> np.ndarray:
-    return np.interp(t, solution["t"].to_numpy(), solution[column].to_numpy())
-
-
 def build_reference(mission: Mission | None, runs: list[Run]) -> Reference:
     """Truth, fixes, reference current and dropout windows of the mission (if any)."""
     first = min((float(r.solution["t"].iloc[0]) for r in runs), default=0.0)
@@ -139,11 +135,11 @@ def error_curve(run: Run, ref: Reference) -> pd.DataFrame | None:
         return None
     fixes = ref.fixes[ref.fixes["t"].between(sol["t"].iloc[0], sol["t"].iloc[-1])]
     t = fixes["t"].to_numpy()
-    residual = np.hypot(
-        fixes["north"].to_numpy() - _at(t, sol, "north"),
-        fixes["east"].to_numpy() - _at(t, sol, "east"),
-    )
-    bound = 3.0 * np.hypot(_at(t, sol, "sigma_north"), _at(t, sol, "sigma_east"))
+    north, east, sigma_north, sigma_east = metrics.interpolate_to(
+        t, sol, ["north", "east", "sigma_north", "sigma_east"]
+    ).T
+    residual = np.hypot(fixes["north"].to_numpy() - north, fixes["east"].to_numpy() - east)
+    bound = 3.0 * np.hypot(sigma_north, sigma_east)
     return pd.DataFrame({"t": t, "error": residual, "bound": bound, "pct_dt": np.nan})
 
 
