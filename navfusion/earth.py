@@ -24,13 +24,29 @@ SOMIGLIANA_K = 0.001931853
 
 
 @njit(cache=True)
+def radii_from_sin(s):
+    """Meridian R_N and transverse R_E radii of curvature [m] from s = sin(lat) (Groves
+    eqs. 2.105, 2.106), one square root for both."""
+    den = 1.0 - E2 * s * s
+    root = np.sqrt(den)
+    return A * (1.0 - E2) / (den * root), A / root
+
+
+@njit(cache=True)
 def radii_of_curvature(lat: float) -> tuple[float, float]:
     """Meridian R_N and transverse R_E radii of curvature [m] (Groves eqs. 2.105, 2.106)."""
-    s2 = np.sin(lat) ** 2
-    den = 1.0 - E2 * s2
-    r_n = A * (1.0 - E2) / den**1.5
-    r_e = A / np.sqrt(den)
-    return r_n, r_e
+    return radii_from_sin(np.sin(lat))
+
+
+@njit(cache=True)
+def normal_gravity_sc(s, c, h):
+    """normal_gravity from s = sin(lat) and c = cos(lat): the strapdown step has them."""
+    s2 = s * s
+    g0 = G_EQUATOR * (1.0 + SOMIGLIANA_K * s2) / np.sqrt(1.0 - E2 * s2)
+    m = OMEGA_IE**2 * A**2 * B / MU
+    g_down = g0 * (1.0 - 2.0 / A * (1.0 + F + m) * h + 3.0 * h * h / (A * A))
+    g_north = -8.08e-9 * h * (2.0 * s * c)  # sin(2 lat)
+    return (g_north, 0.0, g_down)
 
 
 @njit(cache=True)
@@ -43,13 +59,7 @@ def normal_gravity(lat: float, h: float) -> tuple[float, float, float]:
     step; gravity_n, omega_ie_n and omega_en_n are their array forms. Given arrays of lat
     and h, it returns arrays of g_north and g_down, element by element.
     """
-    s = np.sin(lat)
-    s2 = s * s
-    g0 = G_EQUATOR * (1.0 + SOMIGLIANA_K * s2) / np.sqrt(1.0 - E2 * s2)
-    m = OMEGA_IE**2 * A**2 * B / MU
-    g_down = g0 * (1.0 - 2.0 / A * (1.0 + F + m) * h + 3.0 * h * h / (A * A))
-    g_north = -8.08e-9 * h * np.sin(2.0 * lat)
-    return (g_north, 0.0, g_down)
+    return normal_gravity_sc(np.sin(lat), np.cos(lat), h)
 
 
 @njit(cache=True)
@@ -59,9 +69,15 @@ def gravity_n(lat: float, h: float) -> np.ndarray:
 
 
 @njit(cache=True)
+def earth_rate_sc(s: float, c: float) -> tuple[float, float, float]:
+    """earth_rate from s = sin(lat) and c = cos(lat)."""
+    return (OMEGA_IE * c, 0.0, -OMEGA_IE * s)
+
+
+@njit(cache=True)
 def earth_rate(lat: float) -> tuple[float, float, float]:
     """Earth rotation rate resolved in NED, omega^n_ie [rad/s] (Groves eq. 5.41)."""
-    return (OMEGA_IE * np.cos(lat), 0.0, -OMEGA_IE * np.sin(lat))
+    return earth_rate_sc(np.sin(lat), np.cos(lat))
 
 
 @njit(cache=True)
@@ -71,10 +87,16 @@ def omega_ie_n(lat: float) -> np.ndarray:
 
 
 @njit(cache=True)
+def transport_rate_sc(s: float, c: float, h: float, v_n) -> tuple[float, float, float]:
+    """transport_rate from s = sin(lat) and c = cos(lat)."""
+    r_n, r_e = radii_from_sin(s)
+    return (v_n[1] / (r_e + h), -v_n[0] / (r_n + h), -v_n[1] * (s / c) / (r_e + h))
+
+
+@njit(cache=True)
 def transport_rate(lat: float, h: float, v_n) -> tuple[float, float, float]:
     """Transport rate omega^n_en [rad/s] of the NED frame over the Earth (Groves eq. 5.44)."""
-    r_n, r_e = radii_of_curvature(lat)
-    return (v_n[1] / (r_e + h), -v_n[0] / (r_n + h), -v_n[1] * np.tan(lat) / (r_e + h))
+    return transport_rate_sc(np.sin(lat), np.cos(lat), h, v_n)
 
 
 @njit(cache=True)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from navfusion.earth import earth_rate, normal_gravity, radii_of_curvature, transport_rate
+from navfusion.earth import earth_rate_sc, normal_gravity_sc, radii_from_sin, transport_rate_sc
 from navfusion.rotation import dcm_of_quat, euler_to_quat, hamilton, rotvec_quat, unit_quat
 
 LAT, LON, H, VN, VE, VD, QW = 0, 1, 2, 3, 4, 5, 6
@@ -45,15 +45,38 @@ def _matvec(m, v) -> tuple[float, float, float]:
 
 
 @njit(cache=True)
+def _sin_cos_shifted(s: float, c: float, d: float) -> tuple[float, float]:
+    """sin and cos of lat + d from s = sin(lat), c = cos(lat), by the angle-sum identity.
+
+    An IMU interval moves latitude by about 1e-9 rad: sin d and cos d by their series,
+    exact to rounding for |d| < 1e-3 (the terms left are below 1e-20), spare the step
+    the transcendental calls that were most of its cost; np.sin and np.cos beyond.
+    """
+    if abs(d) < 1e-3:
+        d2 = d * d
+        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0))
+        cd = 1.0 - 0.5 * d2 * (1.0 - d2 / 12.0)
+    else:
+        sd, cd = np.sin(d), np.cos(d)
+    return s * cd + c * sd, c * cd - s * sd
+
+
+@njit(cache=True)
+def _nav_frame_rate_sc(s: float, c: float, h: float, v_n) -> tuple[float, float, float]:
+    """nav_frame_rate from s = sin(lat) and c = cos(lat)."""
+    w_ie = earth_rate_sc(s, c)
+    w_en = transport_rate_sc(s, c, h, v_n)
+    return (w_ie[0] + w_en[0], w_ie[1] + w_en[1], w_ie[2] + w_en[2])
+
+
+@njit(cache=True)
 def nav_frame_rate(lat: float, h: float, v_n) -> tuple[float, float, float]:
     """Rotation rate of the NED frame w.r.t. inertial space, omega_in_n = omega_ie_n + omega_en_n.
 
     Groves eqs. 5.41 and 5.44. Like the helpers below it takes 3-vectors as arrays or
     tuples and returns a tuple, which keeps heap allocations out of the step.
     """
-    w_ie = earth_rate(lat)
-    w_en = transport_rate(lat, h, v_n)
-    return (w_ie[0] + w_en[0], w_ie[1] + w_en[1], w_ie[2] + w_en[2])
+    return _nav_frame_rate_sc(np.sin(lat), np.cos(lat), h, v_n)
 
 
 @njit(cache=True)
@@ -88,10 +111,11 @@ def mean_specific_force_n(C_bn, alpha_ib_b, beta_in_n, f_ib_b) -> tuple[float, f
     a 3x3 array or the row tuple of rotation.dcm_of_quat.
     """
     a2 = alpha_ib_b[0] ** 2 + alpha_ib_b[1] ** 2 + alpha_ib_b[2] ** 2
-    if a2 < 1e-10:
-        # Taylor series of the coefficients; truncation below 1e-22
-        c1 = 0.5 - a2 / 24.0
-        c2 = 1.0 / 6.0 - a2 / 120.0
+    if a2 < 1e-6:
+        # Taylor series of the coefficients (an IMU interval turns the body by 1e-3 rad
+        # or less); truncation below 1e-30
+        c1 = 0.5 - a2 / 24.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0))
+        c2 = 1.0 / 6.0 - a2 / 120.0 * (1.0 - a2 / 42.0 * (1.0 - a2 / 72.0))
     else:
         a = np.sqrt(a2)
         c1 = (1.0 - np.cos(a)) / a2
@@ -124,16 +148,35 @@ def mean_specific_force_n(C_bn, alpha_ib_b, beta_in_n, f_ib_b) -> tuple[float, f
 
 
 @njit(cache=True)
+def _velocity_rate_sc(s: float, c: float, h: float, v_n, omega_in_n):
+    """velocity_rate from s = sin(lat) and c = cos(lat)."""
+    w_ie = earth_rate_sc(s, c)
+    g = normal_gravity_sc(s, c, h)
+    cor = _cross((omega_in_n[0] + w_ie[0], omega_in_n[1] + w_ie[1], omega_in_n[2] + w_ie[2]), v_n)
+    return (g[0] - cor[0], g[1] - cor[1], g[2] - cor[2])
+
+
+@njit(cache=True)
 def velocity_rate(lat: float, h: float, v_n, omega_in_n) -> tuple[float, float, float]:
     """Gravity and Coriolis/transport terms of dv_n/dt, g_n - (omega_en_n + 2 omega_ie_n) x v_n.
 
     Groves eq. 5.54 without the specific force, with the normal gravity of Groves eqs.
     2.134/2.139 (earth.normal_gravity).
     """
-    w_ie = earth_rate(lat)
-    g = normal_gravity(lat, h)
-    cor = _cross((omega_in_n[0] + w_ie[0], omega_in_n[1] + w_ie[1], omega_in_n[2] + w_ie[2]), v_n)
-    return (g[0] - cor[0], g[1] - cor[1], g[2] - cor[2])
+    return _velocity_rate_sc(np.sin(lat), np.cos(lat), h, v_n, omega_in_n)
+
+
+@njit(cache=True)
+def _position_update_sc(lat, lon, h, s, c, r_n, r_e, v_old_n, v_new_n, dt):
+    """position_update from s = sin(lat), c = cos(lat) and the radii there."""
+    h_new = h - 0.5 * dt * (v_old_n[2] + v_new_n[2])
+    lat_new = lat + 0.5 * dt * (v_old_n[0] / (r_n + h) + v_new_n[0] / (r_n + h_new))
+    s_new, c_new = _sin_cos_shifted(s, c, lat_new - lat)
+    _, r_e_new = radii_from_sin(s_new)
+    lon_new = lon + 0.5 * dt * (
+        v_old_n[1] / ((r_e + h) * c) + v_new_n[1] / ((r_e_new + h_new) * c_new)
+    )
+    return lat_new, lon_new, h_new
 
 
 @njit(cache=True)
@@ -141,14 +184,9 @@ def position_update(
     lat: float, lon: float, h: float, v_old_n, v_new_n, dt: float
 ) -> tuple[float, float, float]:
     """Curvilinear position at the end of an interval, trapezoidal in velocity (Groves eq. 5.56)."""
-    h_new = h - 0.5 * dt * (v_old_n[2] + v_new_n[2])
-    r_n, r_e = radii_of_curvature(lat)
-    lat_new = lat + 0.5 * dt * (v_old_n[0] / (r_n + h) + v_new_n[0] / (r_n + h_new))
-    _, r_e_new = radii_of_curvature(lat_new)
-    lon_new = lon + 0.5 * dt * (
-        v_old_n[1] / ((r_e + h) * np.cos(lat)) + v_new_n[1] / ((r_e_new + h_new) * np.cos(lat_new))
-    )
-    return lat_new, lon_new, h_new
+    s = np.sin(lat)
+    r_n, r_e = radii_from_sin(s)
+    return _position_update_sc(lat, lon, h, s, np.cos(lat), r_n, r_e, v_old_n, v_new_n, dt)
 
 
 @njit(cache=True)
@@ -161,30 +199,35 @@ def _step_into(
     q_old = (x[QW], x[QW + 1], x[QW + 2], x[QW + 3])
     C_old = dcm_of_quat(q_old)
     alpha = (omega_ib_b[0] * dt, omega_ib_b[1] * dt, omega_ib_b[2] * dt)
-    # predictor: rates at the start of the interval; corrector: at the interval's mean state
-    lat_mid, h_mid, v_mid = lat, h, v_old
+    # predictor: rates at the start of the interval; corrector: at the interval's mean state.
+    # Latitude's sine and cosine are taken once; the mean and end states shift them.
+    s0, c0 = np.sin(lat), np.cos(lat)
+    r_n0, r_e0 = radii_from_sin(s0)
+    s_mid, c_mid, h_mid, v_mid = s0, c0, h, v_old
     v_new = v_old
     lat_new, lon_new, h_new = lat, lon, h
     for _ in range(_N_PASSES):
-        w_in = nav_frame_rate(lat_mid, h_mid, v_mid)
+        w_in = _nav_frame_rate_sc(s_mid, c_mid, h_mid, v_mid)
         f_n = mean_specific_force_n(
             C_old, alpha, (w_in[0] * dt, w_in[1] * dt, w_in[2] * dt), f_ib_b
         )
-        a_n = velocity_rate(lat_mid, h_mid, v_mid, w_in)
+        a_n = _velocity_rate_sc(s_mid, c_mid, h_mid, v_mid, w_in)
         v_new = (
             v_old[0] + (f_n[0] + a_n[0]) * dt,
             v_old[1] + (f_n[1] + a_n[1]) * dt,
             v_old[2] + (f_n[2] + a_n[2]) * dt,
         )
-        lat_new, lon_new, h_new = position_update(lat, lon, h, v_old, v_new, dt)
-        lat_mid = 0.5 * (lat + lat_new)
+        lat_new, lon_new, h_new = _position_update_sc(
+            lat, lon, h, s0, c0, r_n0, r_e0, v_old, v_new, dt
+        )
+        s_mid, c_mid = _sin_cos_shifted(s0, c0, 0.5 * (lat_new - lat))
         h_mid = 0.5 * (h + h_new)
         v_mid = (
             0.5 * (v_old[0] + v_new[0]),
             0.5 * (v_old[1] + v_new[1]),
             0.5 * (v_old[2] + v_new[2]),
         )
-    w_in = nav_frame_rate(lat_mid, h_mid, v_mid)
+    w_in = _nav_frame_rate_sc(s_mid, c_mid, h_mid, v_mid)
     q_new = _attitude(q_old, alpha, (w_in[0] * dt, w_in[1] * dt, w_in[2] * dt))
     out[LAT] = lat_new
     out[LON] = lon_new

@@ -64,12 +64,14 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def rotvec_quat(rv) -> tuple[float, float, float, float]:
     """Quaternion of a rotation vector (axis times angle) (Groves eq. 2.40), as a tuple."""
-    angle = np.sqrt(rv[0] ** 2 + rv[1] ** 2 + rv[2] ** 2)
-    if angle < 1e-8:
-        # second-order series avoids 0/0 and is exact to double precision here
-        w = 1.0 - angle * angle / 8.0
-        k = 0.5 - angle * angle / 48.0
+    a2 = rv[0] ** 2 + rv[1] ** 2 + rv[2] ** 2
+    if a2 < 1e-6:
+        # the series of cos(a/2) and sin(a/2)/a, exact to rounding below 1e-3 rad (the
+        # strapdown's turn per IMU interval), spare it two transcendental calls and 0/0
+        w = 1.0 - a2 / 8.0 * (1.0 - a2 / 48.0 * (1.0 - a2 / 120.0))
+        k = 0.5 - a2 / 48.0 * (1.0 - a2 / 80.0 * (1.0 - a2 / 168.0))
     else:
+        angle = np.sqrt(a2)
         w = np.cos(0.5 * angle)
         k = np.sin(0.5 * angle) / angle
     return (w, k * rv[0], k * rv[1], k * rv[2])
