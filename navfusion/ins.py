@@ -111,14 +111,15 @@ def mean_specific_force_n(C_bn, alpha_ib_b, beta_in_n, f_ib_b) -> tuple[float, f
     a 3x3 array or the row tuple of rotation.dcm_of_quat.
     """
     a2 = alpha_ib_b[0] ** 2 + alpha_ib_b[1] ** 2 + alpha_ib_b[2] ** 2
-    if a2 < 1e-6:
-        # Taylor series of the coefficients (an IMU interval turns the body by 1e-3 rad
-        # or less); truncation below 1e-30
-        c1 = 0.5 - a2 / 24.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0))
-        c2 = 1.0 / 6.0 - a2 / 120.0 * (1.0 - a2 / 42.0 * (1.0 - a2 / 72.0))
+    if a2 < 1e-2:
+        # Taylor series of the coefficients below 0.1 rad per interval (an AUV's IMU turns
+        # by 1e-3 rad or less): truncation below 1e-18, where the closed forms lose
+        # digits to cancellation (1 - sin(a)/a keeps 7 of 16 at 1e-3 rad)
+        c1 = 0.5 - a2 / 24.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0 * (1.0 - a2 / 90.0)))
+        c2 = 1.0 / 6.0 - a2 / 120.0 * (1.0 - a2 / 42.0 * (1.0 - a2 / 72.0 * (1.0 - a2 / 110.0)))
     else:
         a = np.sqrt(a2)
-        c1 = (1.0 - np.cos(a)) / a2
+        c1 = 2.0 * (np.sin(0.5 * a) / a) ** 2  # (1 - cos a) / a^2 without the cancellation
         c2 = (1.0 - np.sin(a) / a) / a2
     axf = _cross(alpha_ib_b, f_ib_b)
     aaxf = _cross(alpha_ib_b, axf)

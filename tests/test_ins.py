@@ -173,3 +173,40 @@ def test_integrate_span_refuses_rows_outside_the_arrays():
     X = np.zeros((n, ins.N_STATE))
     with pytest.raises(IndexError):
         ins.integrate_span(X, 0, n, np.arange(n) * 0.01, np.zeros((n, 3)), np.zeros((n, 3)))
+
+
+@pytest.mark.parametrize("d", [0.0, 1e-9, -3e-6, 2e-4, 9.99e-4, -1e-3, 0.3])
+def test_shifted_latitude_sine_and_cosine_equal_the_functions(d):
+    """The strapdown's angle-sum shift (series below 1e-3 rad, np.sin/np.cos beyond)."""
+    lat = np.radians(-41.2)
+    s, c = ins._sin_cos_shifted(np.sin(lat), np.cos(lat), d)
+    assert abs(s - np.sin(lat + d)) < 4e-16
+    assert abs(c - np.cos(lat + d)) < 4e-16
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-5, 5e-4, 9.99e-4, 1.001e-3, 0.0999, 0.1001, 0.5])
+def test_small_angle_series_equal_the_closed_forms(angle):
+    """rotvec_quat and mean_specific_force_n use series below 1e-3 and 0.1 rad: both sides
+    of each switch give the closed forms to rounding."""
+    from navfusion.rotation import rotvec_quat
+
+    axis = np.array([0.48, -0.6, 0.64])
+    rv = angle * axis
+    q = np.array(rotvec_quat(rv))
+    np.testing.assert_allclose(q, np.r_[np.cos(angle / 2), np.sin(angle / 2) * axis], atol=3e-16)
+    # the body-turn coefficients through the map f -> C_bn_mean f with no frame rotation:
+    # exact mean of R(alpha t) f over the interval, (I + c1 [a x] + c2 [a x]^2) f
+    f = np.array([0.3, -0.2, -9.8])
+    got = np.array(ins.mean_specific_force_n(np.eye(3), rv, np.zeros(3), f))
+    a = angle
+    # references free of cancellation: (1 - cos a) / a^2 = sinc(a/2)^2 / 2, and
+    # (1 - sin(a)/a) / a^2 by five terms of its series below 0.1 rad
+    c1 = 0.5 * np.sinc(a / 2 / np.pi) ** 2
+    terms = [1 / 6, -1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800]
+    c2 = (
+        sum(k * a ** (2 * i) for i, k in enumerate(terms))
+        if a < 0.1
+        else (1 - np.sin(a) / a) / a**2
+    )
+    axf = np.cross(rv, f)
+    np.testing.assert_allclose(got, f + c1 * axf + c2 * np.cross(rv, axf), rtol=0, atol=1e-14)
