@@ -19,14 +19,13 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from speed import cut, speed_mission  # noqa: E402
+from speed import simulated  # noqa: E402
 
 from navfusion.errors import MissionError  # noqa: E402
 from navfusion.io import load_mission, save_mission  # noqa: E402
 from navfusion.metrics import horizontal_error, truth_ned  # noqa: E402
 from navfusion.pipeline import process  # noqa: E402
 from navfusion.sim.faults import fault_suite  # noqa: E402
-from navfusion.sim.scenario import simulate  # noqa: E402
 
 RECOVERY_WINDOW_S = 600.0
 
@@ -62,7 +61,7 @@ def main() -> None:
     parser.add_argument("--filter", default="ins-dvl-usbl")
     parser.add_argument("--at", type=float, default=300.0, help="fault start [s]")
     args = parser.parse_args()
-    clean = cut(simulate(speed_mission(args.minutes)), args.minutes * 60.0)
+    clean = simulated(args.minutes)
     d = clean.settings.datum
     truth_n = truth_ned(clean.get("truth"), (d.lat, d.lon, d.height))
     t0 = float(clean.get("imu")["t"].iloc[0])

@@ -62,6 +62,11 @@ def cut(mission: Mission, seconds: float) -> Mission:
     return Mission(mission.settings, streams)
 
 
+def simulated(minutes: float) -> Mission:
+    """speed_mission simulated and cut to ``minutes`` (faults.py, speed_breakdown.py)."""
+    return cut(simulate(speed_mission(minutes)), minutes * 60.0)
+
+
 def _memory_mb(field: str) -> float:
     """VmRSS or VmHWM (peak) of this process [MB] (ru_maxrss would carry the parent's peak
     across the spawn's exec)."""

@@ -30,7 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from floor import floor_seconds  # noqa: E402
-from speed import cut, speed_mission  # noqa: E402
+from speed import cut, simulated  # noqa: E402
 
 from navfusion.filter.config import FilterConfig, load_filter  # noqa: E402
 from navfusion.filter.error_model import system_matrix  # noqa: E402
@@ -40,7 +40,6 @@ from navfusion.filter.mission_fit import fit_to_mission  # noqa: E402
 from navfusion.filter.noise import ProcessModel  # noqa: E402
 from navfusion.filter.smoother import _gain  # noqa: E402
 from navfusion.pipeline import imu_arrays, process  # noqa: E402
-from navfusion.sim.scenario import simulate  # noqa: E402
 
 
 def without_aids(config: FilterConfig) -> FilterConfig:
@@ -104,7 +103,7 @@ def main() -> None:
     parser.add_argument("--filter", default="full")
     parser.add_argument("--repeats", type=int, default=5, help="rounds; each row is its best time")
     args = parser.parse_args()
-    mission = cut(simulate(speed_mission(args.minutes)), args.minutes * 60.0)
+    mission = simulated(args.minutes)
     config = load_filter(args.filter)
     fitted = fit_to_mission(config, mission)
     t, gyro, accel, _ = imu_arrays(mission)
