@@ -60,13 +60,11 @@ def per_call_us(fn, calls: int = 5000) -> float:
     return 1e6 * best
 
 
-def kernels(mission, config: FilterConfig) -> dict[str, float]:
-    """Microseconds per call of the kernels the floor leaves out, at the mission's first
-    state: F and its discretization, the smoother's gain, the smoother's two products."""
-    config = fit_to_mission(config, mission)
+def kernels(mission, config: FilterConfig, x_nav, gyro, accel) -> dict[str, float]:
+    """Microseconds per call of the kernels the floor leaves out, at the mission's initial
+    state x_nav (``config`` fitted to the mission, its IMU arrays): F and its
+    discretization, the smoother's gain, the smoother's two products."""
     layout = config.layout()
-    t, gyro, accel, _ = imu_arrays(mission)
-    x_nav = initialize(mission, config, t, accel).x_nav
     model = ProcessModel.for_mission(mission.settings, config, layout, mission.get("navlog"))
     n = layout.n
     F = np.zeros((n, n))
@@ -143,7 +141,7 @@ def main() -> None:
     epochs = info["all aids, forward + RTS"][1]["covariance"]
     print(f"\nkernels the floor leaves out, x {epochs} epochs of the all-aid run:")
     print(f"{'kernel':54s} {'us/call':>8} {'s':>7} {'x floor':>8}")
-    for label, us in kernels(mission, config).items():
+    for label, us in kernels(mission, fitted, x0, gyro, accel).items():
         seconds = us * 1e-6 * epochs
         print(f"{label:54s} {us:8.2f} {seconds:7.3f} {seconds / floor:8.2f}")
 
