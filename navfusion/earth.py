@@ -55,9 +55,10 @@ def normal_gravity(lat: float, h: float) -> tuple[float, float, float]:
 
     Somigliana surface gravity (Groves eq. 2.134) with the height correction
     of eq. 2.139, including its small north component. The tuple forms here
-    (normal_gravity, earth_rate, transport_rate) allocate nothing, for the strapdown
-    step; gravity_n, omega_ie_n and omega_en_n are their array forms. Given arrays of lat
-    and h, it returns arrays of g_north and g_down, element by element.
+    (normal_gravity, earth_rate, transport_rate) allocate nothing; the strapdown step calls
+    their ``_sc`` forms, which take sin and cos of the latitude it already has;
+    gravity_n, omega_ie_n and omega_en_n are their array forms. Given arrays of lat and
+    h, it returns arrays of g_north and g_down, element by element.
     """
     return normal_gravity_sc(np.sin(lat), np.cos(lat), h)
 
