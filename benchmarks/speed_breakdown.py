@@ -14,7 +14,10 @@ best of ``--repeats`` interleaved rounds:
 
 Each row is navfusion.pipeline.process through the public API, as seconds and as a
 multiple of the floor. Then the compiled kernels the floor leaves out, timed per call on
-the mission's own state and counted per covariance or smoother epoch of the all-aid run.
+the mission's own state and counted per covariance or smoother epoch of the all-aid run;
+then one measurement of each aid (its model, gate statistics, downdate factor, Joseph
+update and feedback) counted per row of its stream; and their sum, the CPU time the
+kernels alone add to the floor, against the one floor that issue 6's 2x target leaves.
 (Single aids are not rows: on a shared machine their differences of about 0.1 s drown in
 its drift.)
 """
@@ -27,18 +30,28 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from floor import floor_seconds  # noqa: E402
 from speed import cut, simulated  # noqa: E402
 
+from navfusion.aiding import build_aids  # noqa: E402
+from navfusion.aiding.kernels import measure  # noqa: E402
 from navfusion.filter.config import FilterConfig, load_filter  # noqa: E402
 from navfusion.filter.error_model import system_matrix  # noqa: E402
-from navfusion.filter.eskf import discretize_blocks, propagate_blocks  # noqa: E402
+from navfusion.filter.eskf import (  # noqa: E402
+    apply_update,
+    discretize_blocks,
+    downdate_factor,
+    gate_statistics,
+    propagate_blocks,
+)
 from navfusion.filter.initialization import initialize  # noqa: E402
 from navfusion.filter.mission_fit import fit_to_mission  # noqa: E402
 from navfusion.filter.noise import ProcessModel  # noqa: E402
 from navfusion.filter.smoother import _gain  # noqa: E402
+from navfusion.filter.states import grid_args  # noqa: E402
 from navfusion.pipeline import imu_arrays, process  # noqa: E402
 
 
@@ -60,6 +73,12 @@ def per_call_us(fn, calls: int = 5000) -> float:
     return 1e6 * best
 
 
+def test_covariance(n: int) -> np.ndarray:
+    """A well-conditioned dense covariance of n states for the kernels' timing."""
+    M = np.random.default_rng(0).standard_normal((n, n))
+    return M @ M.T + n * np.eye(n)
+
+
 def kernels(mission, config: FilterConfig, x_nav, gyro, accel) -> dict[str, float]:
     """Microseconds per call of the kernels the floor leaves out, at the mission's initial
     state x_nav (``config`` fitted to the mission, its IMU arrays): F and its
@@ -72,11 +91,10 @@ def kernels(mission, config: FilterConfig, x_nav, gyro, accel) -> dict[str, floa
     dt = config.covariance_interval
     system_matrix(F, x_nav, f, w, model.augmented, model.tau)
     Phi_c, Qd_c, d, qd = discretize_blocks(F, model.q, dt)
-    rng = np.random.default_rng(0)
-    M = rng.standard_normal((n, n))
-    P_post = M @ M.T + n * np.eye(n)
+    P_post = test_covariance(n)
     P_prior = P_post.copy()
     propagate_blocks(P_prior, Phi_c, Qd_c, d, qd)
+    M = np.random.default_rng(1).standard_normal((n, n))
     B, A, D = M.copy(), np.linalg.inv(P_prior) @ M, P_post - P_prior
 
     def discretization():
@@ -95,6 +113,48 @@ def kernels(mission, config: FilterConfig, x_nav, gyro, accel) -> dict[str, floa
     }
 
 
+@njit(cache=True)
+def _updates(calls, kind, spans, items, params, layout_idx, augmented, top, thickness, x_nav,
+             nominal, omega_ib_b, P0):  # fmt: skip
+    """``calls`` measurements of one aid, cycling through its rows, each as the forward loop
+    runs it (navfusion.filter.loop.fuse): the model, the gate's statistics, the downdate
+    factor the smoother logs, the Joseph update and the feedback, on a copy of P0."""
+    used = 0
+    for r in range(calls):
+        s = r % spans.shape[0]
+        c, nu, H, R, _, _ = measure(kind, spans[s, 0], spans[s, 1], items, params, layout_idx,
+                                    augmented, top, thickness, 0.0, x_nav, nominal, omega_ib_b,
+                                    True)  # fmt: skip
+        if c:
+            continue
+        P = P0.copy()
+        S, HP, _ = gate_statistics(P, H, R, nu)
+        downdate_factor(S, HP)
+        apply_update(P, H, R, nu, S, HP, x_nav.copy(), nominal.copy(), np.zeros(P.shape[0]))
+        used += 1
+    return used
+
+
+def update_costs(mission, config: FilterConfig, x_nav, omega_ib_b, calls: int = 20000):
+    """(stream, rows, microseconds per row) of each aid's measurement (``_updates``) at the
+    mission's initial state, ``config`` fitted to the mission."""
+    layout = config.layout()
+    P0 = test_covariance(layout.n)
+    nominal = np.zeros(layout.n)
+    out = []
+    for aid in build_aids(mission, config, layout):
+        args = (aid.kind, aid.spans, aid.items, aid.params, layout.measurement_indices,
+                layout.augmented, *grid_args(config.profile_grid()), x_nav, nominal,
+                omega_ib_b, P0)  # fmt: skip
+        best = np.inf
+        for _ in range(3):
+            start = time.perf_counter()
+            _updates(calls, *args)
+            best = min(best, time.perf_counter() - start)
+        out.append((aid.stream, len(aid.t), 1e6 * best / calls))
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=60.0)
@@ -105,7 +165,8 @@ def main() -> None:
     config = load_filter(args.filter)
     fitted = fit_to_mission(config, mission)
     t, gyro, accel, _ = imu_arrays(mission)
-    x0 = initialize(mission, fitted, t, accel).x_nav
+    init = initialize(mission, fitted, t, accel)
+    x0 = init.x_nav
     n = fitted.layout().n
 
     rows = {
@@ -141,9 +202,23 @@ def main() -> None:
     epochs = info["all aids, forward + RTS"][1]["covariance"]
     print(f"\nkernels the floor leaves out, x {epochs} epochs of the all-aid run:")
     print(f"{'kernel':54s} {'us/call':>8} {'s':>7} {'x floor':>8}")
+    omitted = 0.0
     for label, us in kernels(mission, fitted, x0, gyro, accel).items():
         seconds = us * 1e-6 * epochs
+        omitted += seconds if "floor's" not in label else 0.0
         print(f"{label:54s} {us:8.2f} {seconds:7.3f} {seconds / floor:8.2f}")
+
+    print("\nmeasurements, x the rows of each stream (model, gate, downdate, Joseph, feedback):")
+    print(f"{'stream':20s} {'rows':>8} {'us/row':>8} {'s':>7} {'x floor':>8}")
+    for stream, count, us in update_costs(mission, fitted, x0, gyro[init.k0].copy()):
+        seconds = us * 1e-6 * count
+        omitted += seconds
+        print(f"{stream:20s} {count:8d} {us:8.2f} {seconds:7.3f} {seconds / floor:8.2f}")
+    print(
+        f"\nthese kernels alone add {omitted:.3f} s of CPU to the floor's {floor:.3f} s "
+        f"({omitted / floor:.2f} floors); forward + RTS <= 2x the floor leaves 1 floor for "
+        "them and for the aids' set-up, the records and the smoother's replay"
+    )
 
 
 if __name__ == "__main__":
