@@ -15,7 +15,8 @@ real-time factor, microseconds per IMU sample, peak resident memory and the wall
 a multiple of the floor (benchmarks/floor.py: the same strapdown and the same blockwise
 Phi P Phi^T + Qd at the filter's covariance interval with its state count for the
 mission), the time the process took to load numba's cached code on its first (30 s)
-call, which the timing excludes, then the length scaling of the longest run against 1 h.
+call, which the timing excludes, then the length scaling of the longest run against 1 h,
+and last each of issue 6's speed targets with what this run measured and whether it holds.
 ``--transition-store-mb`` sets navfusion.filter.forward.TRANSITION_STORE_MB for the passes
 (0: the smoother rebuilds every transition, at every length).
 """
@@ -187,6 +188,33 @@ def main() -> None:
             label = "forward + smoothing" if smooth else "forward"
             scale = best[lengths[-1], smooth] / best[60.0, smooth]
             print(f"{label}: {lengths[-1]:.0f} min / 60 min = {scale:.2f} (linear: {ratio:.2f})")
+    print("\nissue 6's targets, forward + smoothing:")
+    for target, measured, met in targets(best, results, info, lengths):
+        print(f"  {target:44s} {measured:34s} {'met' if met else 'NOT MET'}")
+
+
+def targets(best: dict, results: dict, info: dict, lengths: list[float]):
+    """(target, measured, met) for issue 6's speed targets that the run's lengths measure:
+    forward + smoothing within 2x the floor at every length, at 1,800x real time over the
+    hour (else the longest length), 4 h within 4.4x the hour, and under 1 GB (1024 MB) of
+    peak memory over four hours."""
+    ratios = {m: best[m, True] / best[m, "floor"] for m in lengths}
+    worst = max(ratios, key=ratios.get)
+    hour = 60.0 if 60.0 in lengths else lengths[-1]
+    rtf = info[hour][1] / best[hour, True]
+    rows = [
+        ("<= 2x the floor at every length", f"{ratios[worst]:.2f}x at {worst:g} min",
+         ratios[worst] <= 2.0),
+        (f">= 1800x real time at {hour:g} min", f"{rtf:,.0f}x ({best[hour, True]:.2f} s)",
+         rtf >= 1800.0),
+    ]  # fmt: skip
+    if 60.0 in lengths and 240.0 in lengths:
+        scale = best[240.0, True] / best[60.0, True]
+        rows.append(("4 h <= 4.4 x 1 h", f"{scale:.2f}", scale <= 4.4))
+    if 240.0 in lengths:
+        peak = max(p[1] for p in results[240.0, True])
+        rows.append(("peak memory <= 1 GB at 4 h", f"{peak:.0f} MB", peak <= 1024.0))
+    return rows
 
 
 if __name__ == "__main__":
