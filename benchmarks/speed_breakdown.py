@@ -73,10 +73,14 @@ def per_call_us(fn, calls: int = 5000) -> float:
     return 1e6 * best
 
 
-def test_covariance(n: int) -> np.ndarray:
+def dense_covariance(n: int) -> np.ndarray:
     """A well-conditioned dense covariance of n states for the kernels' timing."""
     M = np.random.default_rng(0).standard_normal((n, n))
     return M @ M.T + n * np.eye(n)
+
+
+# the floor runs this kernel itself: kernels() times it for scale, not as work it adds
+FLOOR_KERNEL = "P propagation, blockwise (the floor's, per epoch)"
 
 
 def kernels(mission, config: FilterConfig, x_nav, gyro, accel) -> dict[str, float]:
@@ -91,7 +95,7 @@ def kernels(mission, config: FilterConfig, x_nav, gyro, accel) -> dict[str, floa
     dt = config.covariance_interval
     system_matrix(F, x_nav, f, w, model.augmented, model.tau)
     Phi_c, Qd_c, d, qd = discretize_blocks(F, model.q, dt)
-    P_post = test_covariance(n)
+    P_post = dense_covariance(n)
     P_prior = P_post.copy()
     propagate_blocks(P_prior, Phi_c, Qd_c, d, qd)
     M = np.random.default_rng(1).standard_normal((n, n))
@@ -103,9 +107,7 @@ def kernels(mission, config: FilterConfig, x_nav, gyro, accel) -> dict[str, floa
 
     return {
         "F and its discretization (per covariance epoch)": per_call_us(discretization),
-        "P propagation, blockwise (the floor's, per epoch)": per_call_us(
-            lambda: propagate_blocks(P_prior.copy(), Phi_c, Qd_c, d, qd)
-        ),
+        FLOOR_KERNEL: per_call_us(lambda: propagate_blocks(P_prior.copy(), Phi_c, Qd_c, d, qd)),
         "RTS gain A = P(+) Phi^T P(-)^-1 (per smoother epoch)": per_call_us(
             lambda: _gain(B, P_prior)
         ),
@@ -139,13 +141,13 @@ def update_costs(mission, config: FilterConfig, x_nav, omega_ib_b, calls: int = 
     """(stream, rows, microseconds per row) of each aid's measurement (``_updates``) at the
     mission's initial state, ``config`` fitted to the mission."""
     layout = config.layout()
-    P0 = test_covariance(layout.n)
+    P0 = dense_covariance(layout.n)
     nominal = np.zeros(layout.n)
+    grid = grid_args(config.profile_grid())
     out = []
     for aid in build_aids(mission, config, layout):
         args = (aid.kind, aid.spans, aid.items, aid.params, layout.measurement_indices,
-                layout.augmented, *grid_args(config.profile_grid()), x_nav, nominal,
-                omega_ib_b, P0)  # fmt: skip
+                layout.augmented, *grid, x_nav, nominal, omega_ib_b, P0)  # fmt: skip
         best = np.inf
         for _ in range(3):
             start = time.perf_counter()
@@ -205,7 +207,7 @@ def main() -> None:
     omitted = 0.0
     for label, us in kernels(mission, fitted, x0, gyro, accel).items():
         seconds = us * 1e-6 * epochs
-        omitted += seconds if "floor's" not in label else 0.0
+        omitted += seconds if label != FLOOR_KERNEL else 0.0
         print(f"{label:54s} {us:8.2f} {seconds:7.3f} {seconds / floor:8.2f}")
 
     print("\nmeasurements, x the rows of each stream (model, gate, downdate, Joseph, feedback):")
