@@ -38,7 +38,7 @@ def _dvl(df, mission, config, layout):
     return DvlAid(
         df["t"],
         df[["vx", "vy", "vz"]].to_numpy(float),
-        s.sigma,
+        s.sigma * config.aiding.dvl.sigma_scale,
         s.lever_arm,
         config.aiding.dvl.max_speed,
         layout,
@@ -46,30 +46,34 @@ def _dvl(df, mission, config, layout):
 
 
 def _depth(df, mission, config, layout):
+    """mission.toml [depth] sigma is each reading's noise, with or without a depth-bias
+    state (whose prior is the offset's sigma, filter.noise.ProcessModel)."""
     s = mission.settings
-    bias = config.states.depth_bias
-    sigma = bias.noise if bias is not None else s.depth.sigma
+    sigma = s.depth.sigma * config.aiding.depth.sigma_scale
     return DepthAid(df["t"], df["depth"], sigma, s.datum.height, layout)
 
 
-def _sigma_column(df):
-    return df["sigma_h"].to_numpy(float) if "sigma_h" in df else None
+def _sigma_column(df, scale: float):
+    return df["sigma_h"].to_numpy(float) * scale if "sigma_h" in df else None
 
 
 def _usbl(df, mission, config, layout):
-    return UsblAid(
-        df["t"], df["lat"], df["lon"], _sigma_column(df), mission.settings.usbl.sigma_h, layout
-    )
+    scale = config.aiding.usbl.sigma_scale
+    default = mission.settings.usbl.sigma_h * scale
+    return UsblAid(df["t"], df["lat"], df["lon"], _sigma_column(df, scale), default, layout)
 
 
 def _gnss(df, mission, config, layout):
+    c = config.aiding.gnss
+    stated = mission.settings.gnss.sigma_h
+    default = stated if stated is not None else load_sensor("gnss").sigma_h_m
     return GnssAid(
         df["t"],
         df["lat"],
         df["lon"],
-        _sigma_column(df),
-        load_sensor("gnss").sigma_h_m,
-        config.aiding.gnss.max_depth,
+        _sigma_column(df, c.sigma_scale),
+        default * c.sigma_scale,
+        c.max_depth,
         mission.settings.datum.height,
         layout,
     )
@@ -77,8 +81,10 @@ def _gnss(df, mission, config, layout):
 
 def _adcp(df, mission, config, layout):
     c = config.aiding.adcp
+    stated = mission.settings.adcp.sigma
+    sigma = (stated if stated is not None else c.sigma) * c.sigma_scale
     return AdcpAid(
-        df, c.sigma, max(c.min_range, mission.settings.adcp.blanking), c.stride, c.max_bins,
+        df, sigma, max(c.min_range, mission.settings.adcp.blanking), c.stride, c.max_bins,
         c.directions, mission.settings.datum.height, layout, config.profile_grid(),
     )  # fmt: skip
 
@@ -139,7 +145,7 @@ def _model_velocity(mission, config, layout):
             heave_ratio = 0.0
         balance = (*accelerations, surge_ratio, sway_ratio, heave_ratio, c.surge_sigma)
     return ModelVelocityAid.from_inputs(
-        params, inputs, c.rate, balance, sigma=c.sigma,
+        params, inputs, c.rate, balance, sigma=c.sigma * c.sigma_scale,
         datum_height=mission.settings.datum.height, layout=layout, grid=config.profile_grid(),
     )  # fmt: skip
 
@@ -243,7 +249,7 @@ def _current_fix(method):
         dvl = mission.get("dvl")
         lock = dvl["t"].to_numpy(float)[bottom_lock(dvl)] if dvl is not None else None
         return CurrentFixAid(
-            method, table, c.sigma, c.interval, mission.settings.datum.height, layout,
+            method, table, c.sigma * c.sigma_scale, c.interval, mission.settings.datum.height, layout,
             config.profile_grid(), lock, c.max_lock_age, c.lock_settle_time,
         )  # fmt: skip
 

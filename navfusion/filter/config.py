@@ -41,9 +41,14 @@ class GateConfig(_Strict):
 
 
 class AidConfig(_Strict):
-    """An aiding sensor with its gate."""
+    """An aiding sensor with its gate.
+
+    ``sigma_scale`` multiplies the measurement sigma the mission states (a tuned filter,
+    ``navfusion tune``, writes it); 1 uses the mission's figures as they are.
+    """
 
     gate: GateConfig = GateConfig()
+    sigma_scale: Positive = 1.0
 
 
 class DvlAidConfig(AidConfig):
@@ -61,7 +66,7 @@ class GnssAidConfig(AidConfig):
 class AdcpAidConfig(AidConfig):
     """ADCP water track: the bins of one ensemble as one vector measurement.
 
-    ``sigma`` [m/s] per bin and axis; bins nearer than ``min_range`` [m] (at least the
+    ``sigma`` [m/s] per bin and axis, used when mission.toml [adcp] gives none; bins nearer than ``min_range`` [m] (at least the
     mission's blanking distance) are not used; of the rest, every ``stride``-th bin up to
     ``max_bins`` per ensemble, from ``directions``.
     """
@@ -208,15 +213,17 @@ class CurrentProfile(_Strict):
 
 
 class DepthBias(_Strict):
-    """Pressure-depth offset, a random constant whose prior sigma is mission.toml [depth] sigma.
+    """Pressure-depth offset [m], a random constant.
 
-    mission.toml's sigma is the sensor's one-sigma error, dominated by its full-scale
-    offset; fused as white noise at 2 Hz it would be averaged away and leave the filter
-    overconfident in depth. With this state the offset is carried explicitly and
-    ``noise`` [m] is the white part of each reading.
+    A pressure sensor's full-scale offset is shared by every reading; fused as white
+    noise at 2 Hz it would be averaged away and leave the filter overconfident in depth.
+    With this state the offset is carried explicitly. Its prior one-sigma is mission.toml
+    [depth] offset_sigma when the mission states one, else ``sigma``. The measurement
+    noise of each reading is always mission.toml [depth] sigma: a state's prior is never
+    used as a measurement's noise.
     """
 
-    noise: Positive = 0.01
+    sigma: Positive = 0.1
 
 
 class DvlBias(_Strict):

@@ -107,10 +107,15 @@ class DvlSettings(_Table):
 
 
 class AdcpSettings(_Table):
-    """ADCP blanking distance and bin size [m]."""
+    """ADCP blanking distance and bin size [m].
+
+    ``sigma`` [m/s] (extension to the v1 contract): one-sigma error of one bin's velocity
+    per axis; without it the filter's ``[aiding.adcp] sigma`` is used.
+    """
 
     blanking: NonNegative = 0.44
     bin_size: Positive = 0.5
+    sigma: Positive | None = None
 
 
 class UsblSettings(_Table):
@@ -120,9 +125,23 @@ class UsblSettings(_Table):
 
 
 class DepthSettings(_Table):
-    """One-sigma pressure-depth error [m]."""
+    """One-sigma error of one pressure-depth reading [m].
+
+    ``offset_sigma`` [m] (extension to the v1 contract): the one-sigma of a constant offset
+    the readings share (a sensor's full-scale accuracy), the prior of a filter's depth-bias
+    state; without it the filter's ``[states.depth_bias] sigma`` is used. ``sigma`` is
+    always the measurement noise of each reading.
+    """
 
     sigma: Positive = 0.05
+    offset_sigma: Positive | None = None
+
+
+class GnssSettings(_Table):
+    """One-sigma horizontal GNSS error [m] (extension to the v1 contract), used when a fix
+    carries no sigma_h; without it the GNSS catalogue's figure (sensors/gnss.toml)."""
+
+    sigma_h: Positive | None = None
 
 
 class InitialSettings(_Table):
@@ -154,6 +173,7 @@ class MissionSettings(_Table):
     adcp: AdcpSettings = Field(default_factory=AdcpSettings)
     usbl: UsblSettings = Field(default_factory=UsblSettings)
     depth: DepthSettings = Field(default_factory=DepthSettings)
+    gnss: GnssSettings = Field(default_factory=GnssSettings)
     initial: InitialSettings | None = None
     scenario: dict[str, Any] | None = None
 
@@ -231,7 +251,8 @@ def load_settings(path: str | Path) -> MissionSettings:
 
 def _plain(value: Any) -> Any:
     if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items() if v is not None}
+        plain = {k: _plain(v) for k, v in value.items() if v is not None}
+        return {k: v for k, v in plain.items() if v != {}}  # an extension table left unset
     if isinstance(value, tuple | list):
         return [_plain(v) for v in value]
     return value

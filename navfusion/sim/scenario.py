@@ -422,11 +422,16 @@ def _mission_settings(spec, traj, imu_spec, grade, seed, windows, rng) -> Missio
     }
     if spec.sensors.adcp:
         adcp = load_sensor(spec.sensors.adcp)
-        table["adcp"] = {"blanking": adcp.blanking_m, "bin_size": adcp.bin_size_m}
+        table["adcp"] = {
+            "blanking": adcp.blanking_m,
+            "bin_size": adcp.bin_size_m,
+            "sigma": adcp.profile_noise_m_per_s,
+        }
     if spec.sensors.usbl:
         usbl = load_sensor(spec.sensors.usbl)
         table["usbl"] = {"sigma_h": float(usbl.sigma_h(np.array([1000.0]))[0])}
     if spec.sensors.depth:
         depth = load_sensor(spec.sensors.depth)
-        table["depth"] = {"sigma": float(math.hypot(depth.noise_m, depth.bias_sigma_si))}
+        # the white noise of each reading and the offset they share, as the sensor has them
+        table["depth"] = {"sigma": depth.noise_m, "offset_sigma": depth.bias_sigma_si}
     return MissionSettings.model_validate(table)
