@@ -248,8 +248,9 @@ def _current_fix(method):
             return None
         dvl = mission.get("dvl")
         lock = dvl["t"].to_numpy(float)[bottom_lock(dvl)] if dvl is not None else None
+        sigma = c.sigma * c.sigma_scale
         return CurrentFixAid(
-            method, table, c.sigma * c.sigma_scale, c.interval, mission.settings.datum.height, layout,
+            method, table, sigma, c.interval, mission.settings.datum.height, layout,
             config.profile_grid(), lock, c.max_lock_age, c.lock_settle_time,
         )  # fmt: skip
 

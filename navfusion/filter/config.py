@@ -66,9 +66,10 @@ class GnssAidConfig(AidConfig):
 class AdcpAidConfig(AidConfig):
     """ADCP water track: the bins of one ensemble as one vector measurement.
 
-    ``sigma`` [m/s] per bin and axis, used when mission.toml [adcp] gives none; bins nearer than ``min_range`` [m] (at least the
-    mission's blanking distance) are not used; of the rest, every ``stride``-th bin up to
-    ``max_bins`` per ensemble, from ``directions``.
+    ``sigma`` [m/s] per bin and axis, used when mission.toml [adcp] gives none; bins
+    nearer than ``min_range`` [m] (at least the mission's blanking distance) are not used;
+    of the rest, every ``stride``-th bin up to ``max_bins`` per ensemble, from
+    ``directions``.
     """
 
     sigma: Positive = 0.05
