@@ -34,6 +34,12 @@ FORMAT_VERSION = 1
 NOT_READ = ("truth",)  # never read by the estimator
 DEFAULT_OUTPUT_RATE = 1.0  # Hz, the contract's "at least 1 Hz"
 CURRENTS_COLUMNS = ["t", "method", "current_n", "current_e", "current_d"]
+# coarse heading search (_coarse_heading): the window judged, the refusals that trigger it,
+# the hypotheses' spacing and the one-sigma each starts with
+HEADING_WINDOW_S = 180.0
+HEADING_REFUSED_TRIGGER = 0.2
+HEADING_STEP_DEG = 30.0
+HEADING_SIGMA_DEG = 15.0
 IMU_COLUMNS = ["gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"]
 
 
@@ -136,6 +142,7 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
         return process_dvl_ahrs(mission, filter, smooth, rate_hz, progress)
     config = filter if isinstance(filter, FilterConfig) else load_filter(filter)
     config = fit_to_mission(config, mission)
+    mission, heading_search = _coarse_heading(mission, config)
     layout = config.layout()
     t, gyro, accel, imu_missing = imu_arrays(mission)
     init = initialize(mission, config, t, accel)
@@ -145,7 +152,9 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
     gates = []
     for aid in aids:
         g = getattr(config.aiding, aid.stream).gate
-        gates.append(Gate(g.probability, aid.dof, g.reacquire_after, g.reacquire_outage))
+        gates.append(
+            Gate(g.probability, aid.dof, g.reacquire_after, g.reacquire_outage, g.adapt_step)
+        )
     accounts = {
         name: StreamAccount(len(df)) for name, df in mission.streams.items() if name not in NOT_READ
     }
@@ -218,7 +227,7 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
         "filter": config.name,
         "smoothed": bool(smooth),
         "run_time_s": round(time.perf_counter() - started, 3),
-        "initialization": init.source,
+        "initialization": {**init.source, **heading_search},
         "streams": {name: acc.as_dict() for name, acc in accounts.items()},
         "events": {"reacquisitions": reacquisitions, "discontinuities": discontinuities},
         "states": layout.names,
@@ -230,3 +239,82 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
     if mission.path is not None:
         metrics["mission"] = str(Path(mission.path).resolve())
     return Solution(table, metrics, currents, sigmas, fwd.innovations(aids, gates))
+
+
+def _window(mission: Mission, t_end: float) -> Mission:
+    """The mission's rows up to ``t_end``."""
+    streams = {k: df[df["t"] <= t_end] for k, df in mission.streams.items() if k != "truth"}
+    return Mission(mission.settings, streams, None)
+
+
+def _heading_score(solution: Solution) -> tuple[float, float]:
+    """(refused fraction of the worst stream, mean capped NIS/dof) of a window's gated
+    measurements: a
+    heading far off shows as innovations the gate refuses; capping each NIS at its
+    threshold keeps one outlier from deciding."""
+    inn = solution.innovations
+    if not len(inn):
+        return 0.0, 0.0
+    capped = np.minimum(inn["nis"], inn["threshold"]) / inn["dof"]
+    refused = 1.0 - inn.groupby("stream")["accepted"].mean()  # the worst stream decides
+    return float(refused.max()), float(capped.mean())
+
+
+def _coarse_heading(mission: Mission, config: FilterConfig) -> tuple[Mission, dict]:
+    """The mission with its declared launch heading, or a better one found in the data.
+
+    A declared heading far off (a compass 90 deg wrong, a yaw in the wrong convention)
+    puts the filter outside the small-angle error model, and the gate then refuses the
+    very measurements that would correct it. The first HEADING_WINDOW_S of the mission
+    (or up to HEADING_WINDOW_S after the DVL's first bottom lock) are filtered with the
+    declared [initial] heading; when more than
+    HEADING_REFUSED_TRIGGER of the window's measurements are refused, a multiple-model
+    search (Magill 1965; Groves section 14.4.3 on wide-angle alignment) runs the window
+    from headings every HEADING_STEP_DEG, each with a one-sigma of HEADING_SIGMA_DEG so
+    the filter can converge from the nearest one, and keeps the heading whose innovations
+    fit best (fewest refusals, then the smallest mean capped NIS/dof). What was declared,
+    what was chosen and every hypothesis's score go into metrics.json's
+    ``initialization.heading_search``.
+    """
+    initial = mission.settings.initial
+    imu = mission.get("imu")
+    aided = [k for k in config.aiding.enabled if k in mission.streams]
+    if initial is None or imu is None or not aided:
+        return mission, {}
+    t_end = float(imu["t"].iloc[0]) + HEADING_WINDOW_S
+    dvl = mission.get("dvl")
+    if dvl is not None and "dvl" in aided:  # the window runs to 3 minutes of bottom lock
+        locked = dvl["t"][dvl[["vx", "vy", "vz"]].notna().all(axis=1)]
+        if len(locked):
+            t_end = max(t_end, float(locked.iloc[0]) + HEADING_WINDOW_S)
+    if t_end >= float(imu["t"].iloc[-1]):
+        return mission, {}
+    window = _window(mission, t_end)
+    refused, _ = _heading_score(_process(window, config, False, None, False, False, None))
+    if refused <= HEADING_REFUSED_TRIGGER:
+        return mission, {}
+
+    def with_heading(m: Mission, yaw: float) -> Mission:
+        sigma = list(initial.sigma_attitude)
+        sigma[2] = max(sigma[2], HEADING_SIGMA_DEG)
+        yaw = (yaw + 180.0) % 360.0 - 180.0
+        start = initial.model_copy(update={"yaw": yaw, "sigma_attitude": tuple(sigma)})
+        settings = m.settings.model_copy(update={"initial": start})
+        return Mission(settings, m.streams, m.path)
+
+    scores = {}
+    for offset in np.arange(0.0, 360.0, HEADING_STEP_DEG):
+        yaw = initial.yaw + float(offset)
+        trial = _process(with_heading(window, yaw), config, False, None, False, False, None)
+        scores[round((yaw + 180.0) % 360.0 - 180.0, 3)] = _heading_score(trial)
+    best = min(scores, key=lambda yaw: scores[yaw])
+    report = {
+        "heading_search": {
+            "declared_yaw_deg": initial.yaw,
+            "declared_refused_fraction": round(refused, 3),
+            "chosen_yaw_deg": best,
+            "sigma_yaw_deg": HEADING_SIGMA_DEG,
+            "hypotheses": {str(k): [round(v[0], 3), round(v[1], 3)] for k, v in scores.items()},
+        }
+    }
+    return with_heading(mission, best), report

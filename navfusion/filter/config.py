@@ -33,11 +33,17 @@ class GateConfig(_Strict):
     run. A consistent filter aided by the sensor a moment ago cannot have drifted past
     its gate; if every other sensor still agrees with it, the run of refusals (a DVL
     false lock on a fish school or a water layer) means the sensor is wrong, and it is
-    refused. When others disagree too, the filter is off (overconfident) and re-acquires."""
+    refused. When others disagree too, the filter is off (overconfident) and re-acquires.
+
+    ``adapt_step``: the step of the stream's online measurement-noise scale
+    (filter.gating.noise_scale_step), which raises the stated sigma where the innovations
+    say the sensor is noisier than stated and never lowers it below; 0 keeps the stated
+    sigma throughout."""
 
     probability: Probability = 0.9999
     reacquire_after: Annotated[int, Field(ge=1)] = 10
     reacquire_outage: Annotated[float, Field(ge=0)] = 0.0
+    adapt_step: Annotated[float, Field(ge=0, le=1)] = 0.05
 
 
 class AidConfig(_Strict):

@@ -20,7 +20,7 @@ from scipy.stats import chi2
 
 from navfusion.aiding.base import ITEM_WIDTH, PARAMS_WIDTH, REASONS
 from navfusion.filter.eskf import advance, store_epoch, transition_width
-from navfusion.filter.gating import gate_states
+from navfusion.filter.gating import agreement_needed, gate_states
 from navfusion.filter.health import (
     PROBLEMS,
     CovarianceError,
@@ -30,7 +30,16 @@ from navfusion.filter.health import (
     restart_covariance,
 )
 from navfusion.filter.initialization import InitialState
-from navfusion.filter.loop import GATED, NOT_RUN, PROPAGATION, USED, fuse
+from navfusion.filter.loop import (
+    GATED,
+    INCONSISTENT,
+    NOT_RUN,
+    PROPAGATION,
+    RUN_DOF,
+    RUN_MAX,
+    USED,
+    fuse,
+)
 from navfusion.filter.noise import ProcessModel
 
 PROGRESS_MIN_GROUPS = 1000  # runs shorter than this finish before a bar is worth drawing
@@ -310,6 +319,13 @@ class ForwardPass:
         reacquire_after = np.array([g.reacquire_after for g in gates], np.int64)
         outage = np.array([g.reacquire_outage for g in gates], float)
         gate_state = gate_states(len(aids))
+        agree_needed = np.array([agreement_needed(g.reacquire_after) for g in gates], np.int64)
+        n, A = self.P.shape[0], len(aids)
+        run_nu, run_R = np.zeros((A, RUN_MAX, RUN_DOF)), np.zeros((A, RUN_MAX, RUN_DOF, RUN_DOF))
+        run_dx, run_count, cum_dx = np.zeros((A, RUN_MAX, n)), np.zeros(A, np.int64), np.zeros(n)
+        noise_scale = np.ones(A)
+        scale_step = np.array([g.adapt_step for g in gates], float)
+        self.noise_scale = np.full(M, np.nan)
         g_epoch, g_first, g_end = s.group_arrays()
         G = len(g_epoch)
         cuts = np.r_[0, np.searchsorted(g_epoch, s.restarts), np.arange(0, G, CHUNK_GROUPS), G]
@@ -325,8 +341,9 @@ class ForwardPass:
                 s.epoch_index, self.P, self.nominal, self.model.q, self.model.augmented,
                 self.model.tau, self.variances, self.nominal_store, self.store.arrays(),
                 self.corrections, self.updated, s.aid, s.row,
-                s.t, threshold, *pack, reacquire_after, outage, gate_state, indices,
-                *grid_args, self.monitor.debug, self.code, self.nis, reacquired,
+                s.t, dof, threshold, *pack, reacquire_after, agree_needed, outage, gate_state,
+                run_nu, run_R, run_dx, run_count, cum_dx, noise_scale, scale_step, indices,
+                *grid_args, self.monitor.debug, self.code, self.nis, self.noise_scale, reacquired,
             )  # fmt: skip
             if fail_j != -1:
                 self._fail(fail_j, problem, state, epoch, aids)
@@ -363,6 +380,7 @@ class ForwardPass:
             account = accounts[aid.stream]
             account.used += int(w[code == USED].sum())
             account.refuse("gate", int(w[code == GATED].sum()))
+            account.refuse("reacquire_inconsistent", int(w[code == INCONSISTENT].sum()))
             for c, reason in REASONS.items():
                 account.refuse(reason, int(w[code == c].sum()))
             reacquisitions[aid.stream] += int(reacquired[rows].sum())
@@ -373,7 +391,7 @@ class ForwardPass:
         import pandas as pd
 
         s = self.schedule
-        gated = (self.code == USED) | (self.code == GATED)
+        gated = (self.code == USED) | (self.code == GATED) | (self.code == INCONSISTENT)
         streams = np.array([aid.stream for aid in aids], dtype=object)
         return pd.DataFrame({
             "t": s.t[gated],
@@ -382,6 +400,7 @@ class ForwardPass:
             "dof": self.dof[gated],
             "threshold": self.threshold[gated],
             "accepted": self.code[gated] == USED,
+            "noise_scale": self.noise_scale[gated],
         })  # fmt: skip
 
 

@@ -4,9 +4,15 @@ A measurement is refused when its normalized innovation squared exceeds the chi-
 quantile of the configured probability for its degrees of freedom (innovation-based
 outlier detection, Groves section 17.3). A run of ``reacquire_after`` consecutive
 refusals means the filter, not the sensor, is more likely wrong (e.g. an overconfident
-position after a DVL gap): the covariance of the states the sensor observes is inflated
-by the innovation's squared length and the measurement is used, so a gate can never lock
-the filter out.
+position after a DVL gap), but only if the refused measurements agree with each other:
+one measurement never forces itself in. At the end of a run the candidate's innovation is
+compared with each earlier member's, carried to the present by the corrections the filter
+made since (``run_agreement``); with enough of them agreeing (``agreement_needed``) the
+covariance of the states the sensor observes is inflated along the run's consensus
+innovation (``inflate_along``: a rank-one term, not a reset) and the candidate is used, so
+a gate can never lock the filter out and a lone outlier after a gap (multipath right after
+a DVL outage) cannot re-acquire. A candidate that disagrees is refused as
+``reacquire_inconsistent`` and the run goes on.
 """
 
 from __future__ import annotations
@@ -69,6 +75,7 @@ class Gate:
     dof: int
     reacquire_after: int
     reacquire_outage: float = 0.0
+    adapt_step: float = 0.0
     threshold: float = field(init=False)
     state: np.ndarray = field(init=False, repr=False)
 
@@ -103,6 +110,95 @@ def inflate_variances(P: np.ndarray, start: int, stop: int, amount: float) -> No
     """
     for i in range(start, stop):
         P[i, i] += amount
+
+
+# chi-square medians for 1..3 dof and the step of the online noise scale (noise_scale_step)
+_CHI2_MEDIAN = np.array([0.4549364, 1.3862944, 2.3659739])
+NOISE_SCALE_MAX = 100.0  # at most 10x the stated sigma
+
+
+@njit(cache=True)
+def noise_scale_step(scale: float, nis: float, dof: int, step: float, share: float) -> float:
+    """One step of a stream's online measurement-noise scale (R_used = scale * R_stated).
+
+    A stochastic-approximation median tracker (Robbins & Monro 1951): the scale rises by
+    the factor exp(step * share) when the sample's NIS exceeds the chi-square median of
+    its dof and falls by it otherwise, ``share`` = tr(R) / tr(S) being the part of the
+    innovation covariance that is the sensor's (a fix right after a DVL gap, whose
+    innovation is mostly the INS's error, moves the sensor's scale little). It settles
+    where half the innovations exceed the median, as they do when the innovation
+    covariance is right. One outlier moves it one step only, whatever its size (a median,
+    not a mean: Mehra 1970's covariance matching made robust). It never falls below 1
+    (the mission's stated sigma is a floor: the data may say a sensor is noisier than
+    stated, never that it is better) nor rises above NOISE_SCALE_MAX. Streams of more
+    than 3 dof use the Wilson-Hilferty median dof (1 - 2/(9 dof))^3.
+    """
+    if dof <= 3:
+        median = _CHI2_MEDIAN[dof - 1]
+    else:
+        median = dof * (1.0 - 2.0 / (9.0 * dof)) ** 3
+    scale *= np.exp(step * share) if nis > median else np.exp(-step * share)
+    return min(max(scale, 1.0), NOISE_SCALE_MAX)
+
+
+def agreement_needed(reacquire_after: int) -> int:
+    """Earlier members of a run that must agree with its candidate: half of the
+    ``reacquire_after - 1`` before it, rounded up (a majority of the run with the candidate
+    itself), and at least one."""
+    return max(1, reacquire_after // 2)
+
+
+@njit(cache=True)
+def run_agreement(nu: np.ndarray, S: np.ndarray, H: np.ndarray, cum_dx: np.ndarray,
+                  run_nu: np.ndarray, run_R: np.ndarray, run_dx: np.ndarray, members: int,
+                  threshold: float, consensus: np.ndarray) -> int:  # fmt: skip
+    """How many of the ``members`` stored refusals agree with the candidate (nu, S).
+
+    A member k refused with innovation nu_k when the filter's corrections summed to
+    run_dx[k]; the corrections since then (cum_dx - run_dx[k]) moved the prediction by
+    H (cum_dx - run_dx[k]) (to first order), so its innovation now is
+    nu_k' = nu_k - H (cum_dx - run_dx[k]). It agrees when the difference nu - nu_k'
+    passes the gate (chi-square with dim(nu) dof at ``threshold``) on S + R_k: the two
+    measurements' noises, and the filter's own uncertainty H P H^T for what the INS's
+    error may have done between them (an upper bound over a run of seconds).
+    ``consensus`` receives the mean of the candidate's and the agreeing members'
+    innovations, the direction ``inflate_along`` opens.
+    """
+    d = nu.shape[0]
+    for a in range(d):
+        consensus[a] = nu[a]
+    agree = 0
+    for k in range(members):
+        shift = H @ (cum_dx - run_dx[k])
+        diff = np.empty(d)
+        for a in range(d):
+            diff[a] = nu[a] - (run_nu[k, a] - shift[a])
+        C = S + run_R[k, :d, :d]
+        if diff @ np.linalg.solve(C, diff) <= threshold:
+            agree += 1
+            for a in range(d):
+                consensus[a] += run_nu[k, a] - shift[a]
+    for a in range(d):
+        consensus[a] /= agree + 1
+    return agree
+
+
+@njit(cache=True)
+def inflate_along(P: np.ndarray, start: int, stop: int, H: np.ndarray,
+                  nu: np.ndarray) -> None:  # fmt: skip
+    """Open P along the state direction that explains the innovation ``nu``.
+
+    dx = pinv(H[:, start:stop]) nu is the least-squares error of states start..stop-1 that
+    would produce nu; P[start:stop, start:stop] += dx dx^T then makes the innovation a
+    one-sigma event along that direction alone (S' = S + nu nu^T when H dx = nu), so the
+    update follows the sensor there and what the filter knows in every other direction,
+    its cross-covariances included, is kept. A positive semidefinite rank-one term keeps P
+    symmetric positive definite.
+    """
+    dx = np.linalg.pinv(np.ascontiguousarray(H[:, start:stop])) @ nu
+    for i in range(stop - start):
+        for j in range(stop - start):
+            P[start + i, start + j] += dx[i] * dx[j]
 
 
 def inflate(P: np.ndarray, states: slice, nu: np.ndarray) -> None:

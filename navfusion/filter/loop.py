@@ -25,10 +25,24 @@ from navfusion.filter.eskf import (
     pin_checkpoint,
     store_epoch,
 )
-from navfusion.filter.gating import LAST_REFUSED, gate_verdict, inflate_variances
+from navfusion.filter.gating import (
+    CONSECUTIVE,
+    LAST_ACCEPTED,
+    LAST_REFUSED,
+    gate_verdict,
+    inflate_along,
+    inflate_variances,
+    noise_scale_step,
+    run_agreement,
+)
 from navfusion.filter.health import covariance_problem
 
-NOT_RUN, USED, GATED = -1, 100, 101  # measurement outcomes besides the models' refusals
+# measurement outcomes besides the models' refusals
+NOT_RUN, USED, GATED, INCONSISTENT = -1, 100, 101, 102
+# the refused innovations a stream keeps to judge a re-acquisition (gating.run_agreement):
+# at most RUN_DOF components each (larger, compressed measurements re-acquire by the run
+# alone, their variances inflated by |nu|^2) and the last RUN_MAX refusals
+RUN_DOF, RUN_MAX = 3, 32
 PROPAGATION = -2  # fail_j of a failure in a time update
 
 
@@ -36,13 +50,21 @@ PROPAGATION = -2  # fail_j of a failure in a time update
 def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
          X_e, means, omega_e, t, gyro, accel, epoch_index, P, nominal, q, augmented, tau,
          variances, nominal_store, store, corrections, updated,
-         q_aid, q_row, q_t, threshold, kinds, items, item_start, spans, span_start, params,
-         reacq, reacquire_after, outage, gate_state, layout_idx, top, thickness, debug,
-         code, nis_out, reacquired):  # fmt: skip
+         q_aid, q_row, q_t, q_dof, threshold, kinds, items, item_start, spans, span_start, params,
+         reacq, reacquire_after, agree_needed, outage, gate_state, run_nu, run_R, run_dx,
+         run_count, cum_dx, noise_scale, scale_step, layout_idx, top, thickness, debug, code,
+         nis_out, scale_out, reacquired):  # fmt: skip
     """Groups g0..g1-1 from epoch e_prev; no IMU-gap restart may lie inside (the caller
     cuts chunks there). Returns (g, e_prev, fail_j, problem, state, epoch): g the first
     group not done, fail_j -1 when all went well, else the failing measurement (or
-    PROPAGATION) with health's problem code, the state concerned and the epoch."""
+    PROPAGATION) with health's problem code, the state concerned and the epoch.
+
+    ``run_nu`` (aids, RUN_MAX, RUN_DOF), ``run_R`` (aids, RUN_MAX, RUN_DOF, RUN_DOF) and
+    ``run_dx`` (aids, RUN_MAX, n) keep each stream's current run of refusals, ``run_count``
+    its length, ``cum_dx`` the sum of every correction fed back so far (gating.run_agreement).
+    ``noise_scale`` holds each stream's online measurement-noise scale, moved after every
+    gated sample by ``scale_step`` (0: fixed; gating.noise_scale_step); ``scale_out`` gets
+    the scale each measurement was judged with."""
     for g in range(g0, g1):
         e = g_epoch[g]
         for e_step in range(e_prev, e):
@@ -66,21 +88,53 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
             if c:
                 code[j] = c
                 continue
+            scale = noise_scale[a]
+            if scale != 1.0:
+                R_c = R_c * scale
+                residual = residual / scale
             S, HP, nis = gate_statistics(P, H_c, R_c, nu_c)
             nis += residual  # what compression set aside (eskf.compress_measurement)
             nis_out[j] = nis
+            scale_out[j] = scale
+            if scale_step[a] > 0.0:
+                share = np.trace(R_c) / np.trace(S)
+                noise_scale[a] = noise_scale_step(scale, nis, q_dof[j], scale_step[a], share)
             others = -np.inf  # the latest refusal of another stream
             for b in range(gate_state.shape[0]):
                 if b != a:
                     others = max(others, gate_state[b, LAST_REFUSED])
+            last_accepted = gate_state[a, LAST_ACCEPTED]
             verdict = gate_verdict(nis, threshold[j], q_t[j], others, gate_state[a],
                                    reacquire_after[a], outage[a])  # fmt: skip
-            if verdict == 1:
-                code[j] = GATED
+            d = nu_c.shape[0]
+            by_agreement = d <= RUN_DOF and residual == 0.0 and reacq[a, 1] > reacq[a, 0]
+            consensus = np.empty(d)
+            if verdict == 2 and by_agreement:
+                members = min(run_count[a], RUN_MAX)
+                agree = run_agreement(nu_c, S, H_c, cum_dx, run_nu[a], run_R[a], run_dx[a],
+                                      members, threshold[j], consensus)  # fmt: skip
+                if agree < agree_needed[a]:
+                    # a lone measurement may not force itself in: refuse it, the run goes on
+                    verdict = -1
+                    gate_state[a, CONSECUTIVE] = reacquire_after[a] - 1
+                    gate_state[a, LAST_ACCEPTED] = last_accepted
+                    gate_state[a, LAST_REFUSED] = q_t[j]
+            if verdict != 2 and verdict != 0:
+                if by_agreement:  # keep the refusal for the run's agreement test
+                    slot = run_count[a] % RUN_MAX
+                    run_nu[a, slot, :d] = nu_c
+                    run_R[a, slot, :d, :d] = R_c
+                    run_dx[a, slot] = cum_dx
+                    run_count[a] += 1
+                code[j] = GATED if verdict == 1 else INCONSISTENT
                 continue
+            run_count[a] = 0
             if verdict == 2:
-                # the filter, not the sensor, is likely wrong: inflate and use it
-                inflate_variances(P, reacq[a, 0], reacq[a, 1], nu_sq)
+                # the filter, not the sensor, is likely wrong: open P and use the sample
+                if by_agreement:
+                    inflate_along(P, reacq[a, 0], reacq[a, 1], H_c, consensus)
+                else:
+                    inflate_variances(P, reacq[a, 0], reacq[a, 1], nu_sq)
                 pin_checkpoint(e, store)  # no downdate gives the inflated P
                 problem, state = covariance_problem(P, debug)  # an absurd reading inflates to inf
                 if problem:
@@ -88,7 +142,9 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
                 S, HP = innovation_covariance(P, H_c, R_c)
                 reacquired[j] = True
             log_downdate(e, S, HP, store)
+            cum_dx -= corrections[e]
             apply_update(P, H_c, R_c, nu_c, S, HP, X_e[e], nominal, corrections[e])
+            cum_dx += corrections[e]  # this update's dx (apply_update adds it to the epoch's)
             problem, state = covariance_problem(P, debug)
             if problem:
                 return g, e_prev, j, problem, state, e

@@ -1,0 +1,181 @@
+"""Consistency on data the filter did not make: the mission's own sigmas, the online noise
+scale, re-acquisition by agreement, and the coarse heading search."""
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from navfusion.filter.gating import (
+    NOISE_SCALE_MAX,
+    agreement_needed,
+    inflate_along,
+    noise_scale_step,
+    run_agreement,
+)
+from navfusion.io.mission import Mission
+from navfusion.pipeline import process
+
+
+def _spd(n, rng):
+    A = rng.normal(size=(n, n))
+    return A @ A.T + n * np.eye(n)
+
+
+def test_inflate_along_makes_the_innovation_a_one_sigma_event_along_it():
+    rng = np.random.default_rng(1)
+    P = _spd(6, rng) * 1e-2
+    H = np.zeros((2, 6))
+    H[0, 0], H[1, 1] = 1.0, 1.0
+    R = np.eye(2) * 0.5
+    nu = np.array([30.0, -12.0])
+    q = nu @ np.linalg.solve(H @ P @ H.T + R, nu)
+    P2 = P.copy()
+    inflate_along(P2, 0, 3, H, nu)
+    S2 = H @ P2 @ H.T + R
+    # Sherman-Morrison: S + nu nu^T gives NIS q / (1 + q)
+    np.testing.assert_allclose(S2, H @ P @ H.T + R + np.outer(nu, nu), rtol=1e-12)
+    np.testing.assert_allclose(nu @ np.linalg.solve(S2, nu), q / (1 + q), rtol=1e-10)
+    np.testing.assert_array_equal(P2[3:, :], P[3:, :])  # other states untouched
+    assert np.all(np.linalg.eigvalsh(P2) > 0)
+
+
+def test_run_agreement_rejects_a_lone_outlier_and_carries_members_by_the_corrections():
+    n = 4
+    H = np.zeros((2, n))
+    H[0, 0] = H[1, 1] = 1.0
+    S = np.eye(2) * 4.0
+    run_nu, run_R, run_dx = np.zeros((8, 3)), np.zeros((8, 3, 3)), np.zeros((8, n))
+    good = np.array([[10.0, 5.0], [11.0, 4.5], [10.5, 5.5]])
+    for k, g in enumerate(good):
+        run_nu[k, :2] = g
+        run_R[k, :2, :2] = np.eye(2) * 4.0
+    cum = np.zeros(n)
+    consensus = np.empty(2)
+    threshold = chi2.ppf(0.999, 2)
+    agree = run_agreement(np.array([10.2, 5.1]), S, H, cum, run_nu, run_R, run_dx, 3,
+                          threshold, consensus)  # fmt: skip
+    assert agree == 3
+    np.testing.assert_allclose(consensus, (good.sum(axis=0) + [10.2, 5.1]) / 4)
+    assert run_agreement(np.array([80.0, -40.0]), S, H, cum, run_nu, run_R, run_dx, 3,
+                         threshold, consensus) == 0  # fmt: skip
+    # after the filter moved north by 10 m, a new fix 10 m closer agrees with the old ones
+    cum[0] = 10.0
+    assert run_agreement(np.array([0.3, 5.0]), S, H, cum, run_nu, run_R, run_dx, 3,
+                         threshold, consensus) == 3  # fmt: skip
+    assert agreement_needed(4) == 2 and agreement_needed(25) == 12 and agreement_needed(1) == 1
+
+
+@pytest.mark.parametrize("dof", [1, 2, 3, 12])
+def test_noise_scale_tracks_the_true_variance_ratio_and_ignores_outliers(dof):
+    rng = np.random.default_rng(dof)
+    true_ratio = 9.0  # noise 3x the stated sigma
+    scale = 1.0
+    trace = []
+    for i in range(6000):
+        nis = true_ratio / scale * rng.chisquare(dof)
+        if i % 50 == 0:
+            nis = 1e6  # multipath: one in fifty
+        scale = noise_scale_step(scale, nis, dof, 0.02, 1.0)
+        trace.append(scale)
+    assert abs(np.median(trace[3000:]) / true_ratio - 1.0) < 0.25
+    # stated right: the scale stays at its floor of 1 most of the time
+    scale, trace = 1.0, []
+    for _ in range(3000):
+        scale = noise_scale_step(scale, rng.chisquare(dof) / scale, dof, 0.02, 1.0)
+        trace.append(scale)
+    assert np.median(trace) < 1.2 and min(trace) >= 1.0 and max(trace) <= NOISE_SCALE_MAX
+
+
+@pytest.fixture(scope="module")
+def locked_mission():
+    """200 s DVL-locked at 100 m depth with USBL, from the simulator (sensor figures as
+    the catalogue's)."""
+    from navfusion.sim.scenario import load_scenario, simulate
+
+    spec, _ = load_scenario("usbl-survey")
+    leg = {"altitude": 20.0, "rpm": 700, "duration": 120}
+    spec = spec.model_copy(
+        update={
+            "plan": [
+                {"heading_deg": 0.0, **leg},
+                {"heading_deg": 90.0, **leg},
+                {"heading_deg": 180.0, **leg},
+            ],  # fmt: skip
+            "rates": spec.rates.model_copy(update={"imu": 100.0}),
+            "vehicle": spec.vehicle.model_copy(
+                update={"initial_depth": 100.0, "initial_speed": 1.5}
+            ),
+            "usbl": spec.usbl.model_copy(update={"outlier_probability": 0.0}),
+        }
+    )
+    return simulate(spec, seed=4)
+
+
+def _restated(mission, rng, depth_sigma, dvl_sigma, usbl_sigma):
+    """The mission with each aid's noise replaced by white noise of a stated sigma that
+    is not the catalogue's, stated as such in mission.toml and per fix."""
+    truth = mission.get("truth")
+    streams = dict(mission.streams)
+    depth = streams["depth"].copy()
+    depth["depth"] = np.interp(depth["t"], truth["t"], truth["depth"])
+    depth["depth"] += rng.normal(0.0, depth_sigma, len(depth))
+    streams["depth"] = depth
+    dvl = streams["dvl"].copy()
+    dvl[["vx", "vy", "vz"]] += rng.normal(0.0, dvl_sigma, (len(dvl), 3))
+    streams["dvl"] = dvl
+    usbl = streams["usbl"].copy()
+    lat0 = np.radians(mission.settings.datum.lat)
+    lat = np.interp(usbl["t"], truth["t"], truth["lat"])
+    lon = np.interp(usbl["t"], truth["t"], truth["lon"])
+    usbl["lat"] = lat + np.degrees(rng.normal(0.0, usbl_sigma, len(usbl)) / 6.3674e6)
+    usbl["lon"] = lon + np.degrees(
+        rng.normal(0.0, usbl_sigma, len(usbl)) / (6.3781e6 * np.cos(lat0))
+    )
+    usbl["sigma_h"] = usbl_sigma
+    streams["usbl"] = usbl
+    s = mission.settings
+    settings = s.model_copy(
+        update={
+            "depth": s.depth.model_copy(update={"sigma": depth_sigma, "offset_sigma": None}),
+            "dvl": s.dvl.model_copy(update={"sigma": float(np.hypot(dvl_sigma, s.dvl.sigma))}),
+        }
+    )
+    return Mission(settings, streams, None)
+
+
+def test_the_missions_own_sigmas_are_the_measurement_noise(locked_mission):
+    """Mean NIS per dof inside its chi-square band with the mission's sigmas, which the
+    catalogue does not know (depth 0.05 m white where sensors/depth.toml says 0.005 m;
+    DVL 0.02 m/s; USBL 3 m per fix), and the online scale left at its floor."""
+    mission = _restated(locked_mission, np.random.default_rng(7), 0.05, 0.02, 3.0)
+    sol = process(mission, filter="ins-dvl-usbl")
+    inn = sol.innovations
+    for stream in ("depth", "dvl", "usbl"):
+        rows = inn[inn["stream"] == stream]
+        n, dof = len(rows), int(rows["dof"].iloc[0])
+        lo, hi = chi2.ppf([0.0005, 0.9995], n * dof) / n
+        mean = rows["nis"].mean()
+        # a closed-loop filter's NIS are correlated over the run: twice the band's width
+        centre = dof
+        assert centre - 2 * (centre - lo) <= mean <= centre + 2 * (hi - centre), stream
+        assert rows["noise_scale"].median() < 1.3, stream
+        assert rows["accepted"].mean() > 0.99, stream
+
+
+def test_a_launch_heading_90_deg_off_is_found_from_the_data(locked_mission):
+    s = locked_mission.settings
+    truth_yaw = s.initial.yaw
+    wrong = s.model_copy(update={"initial": s.initial.model_copy(update={"yaw": truth_yaw + 90})})
+    sol = process(Mission(wrong, locked_mission.streams, None), filter="ins-dvl-usbl")
+    search = sol.metrics["initialization"]["heading_search"]
+    miss = (search["chosen_yaw_deg"] - truth_yaw + 180.0) % 360.0 - 180.0
+    assert abs(miss) <= 15.0
+    truth = locked_mission.get("truth")
+    table = sol.solution
+    late = table["t"] > table["t"].iloc[0] + 180.0  # within 3 minutes of DVL lock
+    yaw_err = (table["yaw"][late] - np.interp(table["t"][late], truth["t"], truth["yaw"])
+               + 180.0) % 360.0 - 180.0  # fmt: skip
+    assert np.abs(yaw_err).max() < 2.0
+    # the declared heading, when right, is kept without a search
+    right = process(locked_mission, filter="ins-dvl-usbl")
+    assert "heading_search" not in right.metrics["initialization"]
