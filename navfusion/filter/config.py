@@ -225,12 +225,13 @@ class DepthBias(_Strict):
     A pressure sensor's full-scale offset is shared by every reading; fused as white
     noise at 2 Hz it would be averaged away and leave the filter overconfident in depth.
     With this state the offset is carried explicitly. Its prior one-sigma is mission.toml
-    [depth] offset_sigma when the mission states one, else ``sigma``. The measurement
-    noise of each reading is always mission.toml [depth] sigma: a state's prior is never
-    used as a measurement's noise.
+    [depth] offset_sigma when the mission states one, else ``sigma`` [m] when given, else
+    the mission's [depth] sigma (a reading's stated error bounds the offset too). The
+    measurement noise of each reading is always mission.toml [depth] sigma: a state's
+    prior is never used as a measurement's noise.
     """
 
-    sigma: Positive = 0.1
+    sigma: Positive | None = None
 
 
 class DvlBias(_Strict):

@@ -111,7 +111,8 @@ class ProcessModel:
             sigma0[layout.current : layout.current + 3] = cur.sigma
         if layout.depth_bias != ABSENT:
             offset = settings.depth.offset_sigma
-            sigma0[layout.depth_bias] = offset if offset is not None else states.depth_bias.sigma
+            offset = offset if offset is not None else states.depth_bias.sigma
+            sigma0[layout.depth_bias] = offset if offset is not None else settings.depth.sigma
         if layout.dvl_bias != ABSENT:
             sigma0[layout.dvl_bias : layout.dvl_bias + 3] = states.dvl_bias.sigma
         if layout.model_bias != ABSENT:
