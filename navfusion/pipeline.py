@@ -166,7 +166,8 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
     )
     monitor = CovarianceMonitor(layout.names, debug)
     fwd = ForwardPass(t, gyro, accel, init, model, layout.n, schedule, store_covariance=smooth,
-                      monitor=monitor, restart=GapRestart(mission, config, t, accel))  # fmt: skip
+                      monitor=monitor, restart=GapRestart(mission, config, t, accel),
+                      imu_step=config.imu.adapt_step)  # fmt: skip
     reacquisitions = fwd.run(aids, gates, accounts, progress, grid_args(config.profile_grid()))
     fwd.release_imu()
     del gyro, accel  # the smoother and the outputs read only the per-epoch records
@@ -183,7 +184,7 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
     if smooth:
         dxs, var_s = rts_segments(
             schedule.restarts, fwd.X_e, fwd.means, t, schedule.epoch_index, fwd.store,
-            fwd.corrections, model.q, model.augmented, model.tau, threads,
+            fwd.corrections, model.q, fwd.q_scale_e, model.augmented, model.tau, threads,
         )  # fmt: skip
         fwd.store.release()
         monitor.check_variances(var_s, t[schedule.epoch_index[fwd.kept]], "smoother")
@@ -222,6 +223,7 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
     ]
     sigmas = pd.DataFrame(np.sqrt(var_out), columns=[f"sigma_{s}" for s in layout.names])
     sigmas.insert(0, "t", t[rows])
+    innovations = fwd.innovations(aids, gates)
     metrics = {
         "format_version": FORMAT_VERSION,
         "filter": config.name,
@@ -230,6 +232,7 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
         "initialization": {**init.source, **heading_search},
         "streams": {name: acc.as_dict() for name, acc in accounts.items()},
         "events": {"reacquisitions": reacquisitions, "discontinuities": discontinuities},
+        "adaptation": _adaptation(innovations, fwd.q_scale_e),
         "states": layout.names,
         "epochs": {"covariance": len(schedule.epoch_index), "output": len(out_epochs)},
         "accuracy": accuracy_report(mission, table),
@@ -238,7 +241,22 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
         metrics["accuracy"]["currents"] = currents_report(mission, table, currents)
     if mission.path is not None:
         metrics["mission"] = str(Path(mission.path).resolve())
-    return Solution(table, metrics, currents, sigmas, fwd.innovations(aids, gates))
+    return Solution(table, metrics, currents, sigmas, innovations)
+
+
+def _adaptation(inn: pd.DataFrame, q_scale_e: np.ndarray) -> dict:
+    """What the online noise scales (filter.loop.fuse) did: per stream the median and
+    largest factor on its stated sigma (the square root of the variance scale), and the
+    same for the IMU's noise; 1 means the stated figures held."""
+    out = {}
+    for stream, rows in inn.groupby("stream"):
+        sigma_factor = np.sqrt(rows["noise_scale"].to_numpy())
+        out[stream] = {"sigma_factor_median": round(float(np.median(sigma_factor)), 3),
+                       "sigma_factor_max": round(float(sigma_factor.max()), 3)}  # fmt: skip
+    imu = np.sqrt(q_scale_e)
+    out["imu"] = {"noise_factor_median": round(float(np.median(imu)), 3),
+                  "noise_factor_max": round(float(imu.max()), 3)}  # fmt: skip
+    return out
 
 
 def _window(mission: Mission, t_end: float) -> Mission:

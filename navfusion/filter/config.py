@@ -272,10 +272,15 @@ class StatesConfig(_Strict):
 
 
 class ImuNoiseConfig(_Strict):
-    """Multipliers on the IMU catalogue's white noise densities and bias sigmas (tuning)."""
+    """Multipliers on the IMU's stated white noise densities and bias sigmas (tuning), and
+    the step of the online IMU-noise scale (filter.gating.noise_scale_step on the INS's
+    share of every gated innovation: it raises the process noise of the velocity,
+    attitude and bias states where the innovations say the IMU is worse than stated, and
+    never lowers it below; 0 keeps the stated figures throughout)."""
 
     noise_scale: Positive = 1.0
     bias_scale: Positive = 1.0
+    adapt_step: Annotated[float, Field(ge=0, le=1)] = 0.02
 
 
 class InitializationConfig(_Strict):

@@ -232,7 +232,7 @@ class ForwardPass:
     def __init__(self, t, gyro, accel, init: InitialState, model: ProcessModel, n: int,
                  schedule: Schedule, store_covariance: bool,
                  monitor: CovarianceMonitor | None = None,
-                 restart=None):  # fmt: skip
+                 restart=None, imu_step: float = 0.0):  # fmt: skip
         E = len(schedule.epoch_index)
         self.monitor = monitor or CovarianceMonitor([f"state_{i}" for i in range(n)])
         self.restart = restart
@@ -253,6 +253,11 @@ class ForwardPass:
         self.store = SmootherStore(self.kept, E, n, schedule.restarts)
         self.slot = self.store.slot
         self.corrections = np.zeros((E, n))
+        # the online IMU-noise scale (filter.loop.fuse) and the q it gives, and the scale
+        # each epoch's propagation ran with (the smoother rebuilds its transitions from it)
+        self.imu_scale, self.imu_step = np.ones(1), float(imu_step)
+        self.q = model.q.copy()
+        self.q_scale_e = np.ones(E)
         self.updated = np.zeros(E, bool)
         self._store(0)
 
@@ -272,10 +277,11 @@ class ForwardPass:
     def _propagate(self, e0: int, e1: int) -> None:
         m = self.model
         steps = range(e0, e1) if self.monitor.debug else [e0]
+        self.q_scale_e[e0 + 1 : e1 + 1] = self.imu_scale[0]
         for e in steps:
             end = e + 1 if self.monitor.debug else e1
             advance(self.X_e, self.means, self.omega_e, self.t, self.gyro, self.accel,
-                    self.schedule.epoch_index, e, end, self.P, self.nominal, m.q, m.augmented,
+                    self.schedule.epoch_index, e, end, self.P, self.nominal, self.q, m.augmented,
                     m.tau, self.variances, self.nominal_store, self.store.arrays())  # fmt: skip
             self.monitor.check(self.P, self.t[self.schedule.epoch_index[end]], "propagation")
 
@@ -323,7 +329,7 @@ class ForwardPass:
         n, A = self.P.shape[0], len(aids)
         run_nu, run_R = np.zeros((A, RUN_MAX, RUN_DOF)), np.zeros((A, RUN_MAX, RUN_DOF, RUN_DOF))
         run_dx, run_count, cum_dx = np.zeros((A, RUN_MAX, n)), np.zeros(A, np.int64), np.zeros(n)
-        noise_scale = np.ones(A)
+        noise_scale, scale_count = np.ones(A), np.zeros(A, np.int64)
         scale_step = np.array([g.adapt_step for g in gates], float)
         self.noise_scale = np.full(M, np.nan)
         g_epoch, g_first, g_end = s.group_arrays()
@@ -338,11 +344,13 @@ class ForwardPass:
             _, e_prev, fail_j, problem, state, epoch = fuse(
                 g0, g1, g_epoch[g0], g_epoch, g_first, g_end,
                 self.X_e, self.means, self.omega_e, self.t, self.gyro, self.accel,
-                s.epoch_index, self.P, self.nominal, self.model.q, self.model.augmented,
-                self.model.tau, self.variances, self.nominal_store, self.store.arrays(),
+                s.epoch_index, self.P, self.nominal, self.q, self.model.q, self.imu_scale,
+                self.imu_step, self.q_scale_e, self.model.augmented, self.model.tau,
+                self.variances, self.nominal_store, self.store.arrays(),
                 self.corrections, self.updated, s.aid, s.row,
                 s.t, dof, threshold, *pack, reacquire_after, agree_needed, outage, gate_state,
-                run_nu, run_R, run_dx, run_count, cum_dx, noise_scale, scale_step, indices,
+                run_nu, run_R, run_dx, run_count, cum_dx, noise_scale, scale_step, scale_count,
+                indices,
                 *grid_args, self.monitor.debug, self.code, self.nis, self.noise_scale, reacquired,
             )  # fmt: skip
             if fail_j != -1:

@@ -36,6 +36,7 @@ from navfusion.filter.gating import (
     run_agreement,
 )
 from navfusion.filter.health import covariance_problem
+from navfusion.filter.states import IMU_NOISE
 
 # measurement outcomes besides the models' refusals
 NOT_RUN, USED, GATED, INCONSISTENT = -1, 100, 101, 102
@@ -48,12 +49,13 @@ PROPAGATION = -2  # fail_j of a failure in a time update
 
 @njit(cache=True)
 def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
-         X_e, means, omega_e, t, gyro, accel, epoch_index, P, nominal, q, augmented, tau,
+         X_e, means, omega_e, t, gyro, accel, epoch_index, P, nominal, q, q_base, imu_scale,
+         imu_step, q_scale_e, augmented, tau,
          variances, nominal_store, store, corrections, updated,
          q_aid, q_row, q_t, q_dof, threshold, kinds, items, item_start, spans, span_start, params,
          reacq, reacquire_after, agree_needed, outage, gate_state, run_nu, run_R, run_dx,
-         run_count, cum_dx, noise_scale, scale_step, layout_idx, top, thickness, debug, code,
-         nis_out, scale_out, reacquired):  # fmt: skip
+         run_count, cum_dx, noise_scale, scale_step, scale_count, layout_idx, top, thickness,
+         debug, code, nis_out, scale_out, reacquired):  # fmt: skip
     """Groups g0..g1-1 from epoch e_prev; no IMU-gap restart may lie inside (the caller
     cuts chunks there). Returns (g, e_prev, fail_j, problem, state, epoch): g the first
     group not done, fail_j -1 when all went well, else the failing measurement (or
@@ -63,10 +65,15 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
     ``run_dx`` (aids, RUN_MAX, n) keep each stream's current run of refusals, ``run_count``
     its length, ``cum_dx`` the sum of every correction fed back so far (gating.run_agreement).
     ``noise_scale`` holds each stream's online measurement-noise scale, moved after every
-    gated sample by ``scale_step`` (0: fixed; gating.noise_scale_step); ``scale_out`` gets
-    the scale each measurement was judged with."""
+    gated sample by ``scale_step`` (0: fixed; gating.noise_scale_step), more for its first
+    ``scale_count`` samples; ``scale_out`` gets
+    the scale each measurement was judged with. ``imu_scale[0]`` is the online IMU-noise
+    scale (moved by ``imu_step`` on the INS's share of each innovation): ``q`` is
+    ``q_base`` with its IMU entries (IMU_NOISE) times it, and ``q_scale_e[e]`` records
+    the scale the propagation into epoch e ran with, for the smoother."""
     for g in range(g0, g1):
         e = g_epoch[g]
+        q_scale_e[e_prev + 1 : e + 1] = imu_scale[0]
         for e_step in range(e_prev, e):
             last = e if not debug else e_step + 1
             advance(X_e, means, omega_e, t, gyro, accel, epoch_index, e_step, last, P, nominal,
@@ -96,9 +103,18 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
             nis += residual  # what compression set aside (eskf.compress_measurement)
             nis_out[j] = nis
             scale_out[j] = scale
+            share = np.trace(R_c) / np.trace(S)
             if scale_step[a] > 0.0:
-                share = np.trace(R_c) / np.trace(S)
-                noise_scale[a] = noise_scale_step(scale, nis, q_dof[j], scale_step[a], share)
+                # Robbins-Monro's decreasing gain for a stream's first samples (it starts
+                # where the mission says, and may be far off), then the constant one
+                scale_count[a] += 1
+                step = max(scale_step[a], 2.0 / (scale_count[a] + 4.0))
+                noise_scale[a] = noise_scale_step(scale, nis, q_dof[j], step, share)
+            if imu_step > 0.0:
+                imu_scale[0] = noise_scale_step(imu_scale[0], nis, q_dof[j], imu_step,
+                                                1.0 - share)  # fmt: skip
+                for i in range(IMU_NOISE.start, IMU_NOISE.stop):
+                    q[i] = q_base[i] * imu_scale[0]
             others = -np.inf  # the latest refusal of another stream
             for b in range(gate_state.shape[0]):
                 if b != a:

@@ -45,6 +45,7 @@ from navfusion.filter.eskf import (
     transition_product,
     unpack_upper,
 )
+from navfusion.filter.states import IMU_NOISE
 
 # smoother epochs per batch of replayed blocks: 3 buffers of 128 matrices, 3 MB with 32
 # states, 23 MB with 86, held by each replay thread and the recursion
@@ -96,14 +97,18 @@ def _gain(B: np.ndarray, P_prior: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _transition(X_e, means, t, epoch_index, a, b, q, augmented, tau, F):
+def _transition(X_e, means, t, epoch_index, a, b, q, q_scale_e, augmented, tau, F):
     """The blockwise transition and noise (discretize_blocks) from epoch a to epoch b,
     composed over the epochs between: Phi = Phi_s Phi, Qd = Phi_s Qd Phi_s^T + Qd_s, each
-    sub-step rebuilt from the forward pass's state and IMU means exactly as it ran."""
+    sub-step rebuilt from the forward pass's state, IMU means and online IMU-noise scale
+    (``q_scale_e``, filter.loop.fuse) exactly as it ran."""
+    q_e = q.copy()
     for e in range(a + 1, b + 1):
         system_matrix(F, X_e[e - 1], means[e, 3:], means[e, :3], augmented, tau)
         dt = t[epoch_index[e]] - t[epoch_index[e - 1]]
-        Phi_s, Qd_s, d_s, qd_s = discretize_blocks(F, q, dt)
+        for i in range(IMU_NOISE.start, IMU_NOISE.stop):
+            q_e[i] = q[i] * q_scale_e[e]
+        Phi_s, Qd_s, d_s, qd_s = discretize_blocks(F, q_e, dt)
         if e == a + 1:
             Phi, Qd, d, qd = Phi_s, Qd_s, d_s, qd_s
         else:
@@ -129,7 +134,7 @@ def _downdate(P: np.ndarray, U_store: np.ndarray, first: int, end: int) -> None:
 
 @njit(cache=True, nogil=True)
 def _replay(X_e, means, t, epoch_index, kept, starts, ends, b, P_store, p_row, U_store, u_end,
-            T_store, q, augmented, tau, post, prior, gain):  # fmt: skip
+            T_store, q, q_scale_e, augmented, tau, post, prior, gain):  # fmt: skip
     """What the recursion needs at the smoother epochs of the blocks ``starts``/``ends``
     (consecutive, each from a checkpoint to the next) of a segment ending at epoch b, at
     i = j - starts[0]: post[i] = P_j(+) and, but at the segment's last epoch, prior[i] =
@@ -154,7 +159,8 @@ def _replay(X_e, means, t, epoch_index, kept, starts, ends, b, P_store, p_row, U
                 Phi_c, Qd_c, d, qd = read_transition(T_store[j + 1], n)
             else:
                 Phi_c, Qd_c, d, qd = _transition(X_e, means, t, epoch_index, kept[j],
-                                                 kept[j + 1], q, augmented, tau, F)  # fmt: skip
+                                                 kept[j + 1], q, q_scale_e, augmented, tau,
+                                                 F)  # fmt: skip
             P_prior = P_post.copy()
             propagate_blocks(P_prior, Phi_c, Qd_c, d, qd)
             gain[i] = _gain(transition_product(Phi_c, d, P_post), P_prior)
@@ -211,8 +217,8 @@ def smoother_threads(threads: int | None) -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
-def rts_segments(restarts, X_e, means, t, epoch_index, store, corrections, q, augmented, tau,
-                 threads: int | None = None):  # fmt: skip
+def rts_segments(restarts, X_e, means, t, epoch_index, store, corrections, q, q_scale_e,
+                 augmented, tau, threads: int | None = None):  # fmt: skip
     """Smoothed error estimates dxs and variances var = diag(P^s) at the smoother epochs
     (``store``, the forward pass's navfusion.filter.forward.SmootherStore), each run of
     them between IMU-gap restarts on its own.
@@ -251,7 +257,7 @@ def rts_segments(restarts, X_e, means, t, epoch_index, store, corrections, q, au
                 s, e = starts[batch[0] : batch[1]], ends[batch[0] : batch[1]]
                 post, prior, gain = buffers = free.get()
                 _replay(X_e, means, t, epoch_index, kept, s, e, b, store.P_store, store.p_row,
-                        store.U_store, store.u_end, store.T_store, q, augmented, tau,
+                        store.U_store, store.u_end, store.T_store, q, q_scale_e, augmented, tau,
                         post, prior, gain)  # fmt: skip
                 return s[0], e[-1], buffers
 

@@ -44,6 +44,9 @@ ATT = slice(6, 9)
 BA = slice(9, 12)
 BG = slice(12, 15)
 N_BASE = 15
+# the states driven by the IMU's noise (velocity, attitude, the biases): what the online
+# IMU-noise scale multiplies (filter.loop.fuse)
+IMU_NOISE = slice(VEL.start, BG.stop)
 
 ABSENT = -1  # index of an augmented state that the configuration does not declare
 
