@@ -1,0 +1,626 @@
+"""Self-tuning: the filter's noise scales estimated from the mission's own innovations.
+
+A filter is consistent when every stream's innovations are as large as its innovation
+covariance S = H P H^T + R says: the normalised innovation squared (NIS) of a stream of
+``dof`` components is then chi-square with ``dof`` degrees of freedom. Covariance matching
+(Mehra 1970, "On the identification of variances and adaptive Kalman filtering", IEEE TAC
+15(2); Mohamed and Schwarz 1999, "Adaptive Kalman filtering for INS/GPS", J. Geodesy 73)
+compares the innovations' actual spread with S and corrects the noise that makes S wrong.
+
+Here the spread is measured robustly: the scale c^2 of a stream is the factor by which its
+NIS must be divided for their median to be the chi-square median (``nis_scale``; for one
+dof, median(NIS) / chi2.median(dof)), so that a multipath outlier or a false lock moves it
+by one rank, not by its size. Two kinds of noise are told apart by where they dominate S:
+
+- the sensor's own noise R dominates S on fast streams (DVL, depth, ADCP, model velocity)
+  and on position fixes taken while the INS is well aided: those set the stream's
+  ``sigma_scale`` (sigma_scale *= sqrt(c^2), iterated with a fresh forward pass until every
+  c^2 is within ``tolerance`` of 1 or ``max_iterations`` passes);
+- the INS's noise H P H^T dominates on position fixes taken across a DVL gap (or when the
+  filter's own position variance exceeds the fix's) and on the DVL samples that end a
+  gap: those choose ``[imu] noise_scale`` and ``bias_scale`` from a small grid, the pair
+  whose pooled c^2 is nearest 1, when the catalogue's (1, 1) is outside the chi-square
+  band of that median.
+
+No scale goes below ``floor`` and a stream with fewer than ``MIN_SAMPLES`` gated samples
+keeps its scale. ``tune`` returns the tuned configuration with the before/after accounting;
+``write_filter`` writes it as a filter TOML.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import brentq
+from scipy.stats import chi2
+
+from navfusion.catalog import entry_path, read_toml
+from navfusion.errors import MissionError
+from navfusion.filter.config import FilterConfig, load_filter, parse_filter
+from navfusion.io import Mission, load_mission
+
+POSITION_FIXES = ("usbl", "gnss")
+IMU_GRID = (1.0, 1.5, 2.0, 3.0, 5.0)
+FLOOR = 0.5  # no scale is tuned below this
+TOLERANCE = 0.05  # |c^2 - 1| at which a stream's R is converged
+MAX_ITERATIONS = 6  # forward passes of one R loop
+MIN_SAMPLES = 10  # gated samples a stream needs before its R is tuned
+MIN_INS_SAMPLES = 5  # INS-dominated samples needed before the IMU scales are searched
+DVL_GAP_S = 10.0  # a DVL gap this long lets the INS drift: its end judges the INS
+INS_FRACTION = 0.5  # a fix whose prior position variance is this share of S judges the INS
+COVERAGE_PROBABILITY = 0.9973  # "3 sigma" of a Gaussian, two-sided
+BAND_PROBABILITY = 0.95
+
+
+def nis_scale(nis: np.ndarray, dof: np.ndarray) -> float:
+    """The robust covariance ratio c^2 of a stream: innovations c times larger than S says.
+
+    c^2 solves median_i F_dof_i(NIS_i / c^2) = 1/2, F the chi-square CDF: if the true
+    innovation covariance is c^2 S, NIS_i / c^2 is chi-square(dof_i) and its CDF values are
+    uniform with median 1/2. For one dof throughout this is median(NIS) / chi2.median(dof)
+    exactly; mixed dofs (ADCP ensembles of different bin counts, a pool of fixes and DVL
+    samples) are handled without averaging dofs. NaN when there are no samples.
+
+    Parameters
+    ----------
+    nis : numpy.ndarray
+        Normalised innovations squared, one per gated measurement.
+    dof : numpy.ndarray
+        Their degrees of freedom.
+
+    Returns
+    -------
+    float
+        c^2 (1 for a consistent stream).
+    """
+    nis = np.asarray(nis, float)
+    dof = np.asarray(dof, float)
+    keep = np.isfinite(nis)
+    nis, dof = nis[keep], dof[keep]
+    if nis.size == 0:
+        return math.nan
+    if np.all(dof == dof[0]):
+        return float(np.median(nis) / chi2.median(dof[0]))
+
+    def excess(log_c2: float) -> float:
+        return float(np.median(chi2.cdf(nis / math.exp(log_c2), dof))) - 0.5
+
+    lo, hi = math.log(1e-8), math.log(1e8)
+    if excess(lo) <= 0:
+        return math.exp(lo)
+    if excess(hi) >= 0:
+        return math.exp(hi)
+    return math.exp(brentq(excess, lo, hi, xtol=1e-6))
+
+
+def median_band(n: int, dof: float, probability: float = BAND_PROBABILITY) -> tuple[float, float]:
+    """Band of the median NIS/dof of ``n`` chi-square(dof) samples of a consistent filter.
+
+    The sample median's CDF value is about normal with mean 1/2 and standard deviation
+    1/(2 sqrt(n)) (the median of n uniforms, asymptotically); the band maps its two-sided
+    ``probability`` interval through the chi-square quantile, divided by dof.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    dof : float
+        Degrees of freedom of each.
+    probability : float
+        Two-sided probability of the band.
+
+    Returns
+    -------
+    tuple of float
+        (low, high) of median(NIS)/dof.
+    """
+    z = float(np.sqrt(2.0) * _erfinv(probability))
+    half = z * 0.5 / math.sqrt(max(n, 1))
+    lo, hi = max(0.5 - half, 1e-9), min(0.5 + half, 1 - 1e-9)
+    return float(chi2.ppf(lo, dof) / dof), float(chi2.ppf(hi, dof) / dof)
+
+
+def _erfinv(p: float) -> float:
+    from scipy.special import erfinv
+
+    return float(erfinv(p))
+
+
+def _ratio_band(n: int, dof: float) -> tuple[float, float]:
+    """``median_band`` as c^2: the band divided by the chi-square median per dof."""
+    lo, hi = median_band(n, dof)
+    median = chi2.median(dof) / dof
+    return lo / median, hi / median
+
+
+def fix_coverage(innovations: pd.DataFrame) -> tuple[float, int]:
+    """Share of the position fixes (USBL, GNSS) inside 3 sigma of their innovation covariance.
+
+    A fix is inside when its NIS <= chi2.ppf(0.9973, dof): its horizontal innovation lies
+    within the ellipse that holds 99.73 % of a Gaussian of covariance S.
+
+    Parameters
+    ----------
+    innovations : pandas.DataFrame
+        The gate's record (Solution.innovations).
+
+    Returns
+    -------
+    tuple
+        (share, number of fixes); share NaN without fixes.
+    """
+    fixes = innovations[innovations["stream"].isin(POSITION_FIXES)]
+    if not len(fixes):
+        return math.nan, 0
+    inside = fixes["nis"].to_numpy(float) <= chi2.ppf(COVERAGE_PROBABILITY, fixes["dof"])
+    return float(inside.mean()), len(fixes)
+
+
+def stream_table(solution) -> pd.DataFrame:
+    """Per gated stream: rows, gated samples, refused %, median and mean NIS/dof, c^2.
+
+    ``refused_pct`` is the share of the stream's rows (metrics.json) the gate refused;
+    median/mean NIS/dof are over every gated sample, refused or not.
+
+    Parameters
+    ----------
+    solution : navfusion.solution.Solution
+        A processed run.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Indexed by stream.
+    """
+    inn = solution.innovations
+    streams = solution.metrics["streams"]
+    rows = []
+    for name, g in inn.groupby("stream", sort=False):
+        acc = streams.get(name, {})
+        n_rows = int(acc.get("rows", len(g)))
+        gate = int(acc.get("refused", {}).get("gate", (~g["accepted"]).sum()))
+        per_dof = g["nis"].to_numpy(float) / g["dof"].to_numpy(float)
+        rows.append({
+            "stream": name, "rows": n_rows, "gated": len(g),
+            "refused_pct": 100.0 * gate / max(n_rows, 1),
+            "median_nis_dof": float(np.median(per_dof)),
+            "mean_nis_dof": float(np.mean(per_dof)),
+            "c2": nis_scale(g["nis"], g["dof"]),
+            "dof": float(np.median(g["dof"])),
+        })  # fmt: skip
+    return pd.DataFrame(rows).set_index("stream") if rows else pd.DataFrame()
+
+
+# ------------------------------------------------------------------ who dominates S
+
+
+def _dvl_gap_ends(dvl: pd.DataFrame) -> np.ndarray:
+    """Mask of DVL samples that end a gap of at least DVL_GAP_S: the first gated sample
+    after it and every following one up to the first the gate accepted (their NIS is the
+    velocity error the INS accumulated across the gap)."""
+    t = dvl["t"].to_numpy(float)
+    accepted = dvl["accepted"].to_numpy(bool)
+    mask = np.zeros(len(t), bool)
+    starts = np.flatnonzero(np.diff(t) > DVL_GAP_S) + 1
+    for k in starts:
+        j = k
+        while j < len(t):
+            mask[j] = True
+            if accepted[j]:
+                break
+            j += 1
+    return mask
+
+
+def _fix_sigma(mission: Mission, stream: str, t: np.ndarray) -> np.ndarray:
+    """The horizontal one-sigma [m] each gated fix was stated with (before any scale): its
+    row's sigma_h, else mission.toml's figure (as navfusion.aiding's builders take it)."""
+    from navfusion.sensor_specs import load_sensor
+
+    settings = mission.settings
+    if stream == "usbl":
+        default = settings.usbl.sigma_h
+    else:
+        stated = settings.gnss.sigma_h
+        default = stated if stated is not None else load_sensor("gnss").sigma_h_m
+    df = mission.get(stream)
+    sigma = np.full(len(t), float(default))
+    if df is not None and "sigma_h" in df:
+        rows = np.clip(np.searchsorted(df["t"].to_numpy(float), t), 0, len(df) - 1)
+        column = df["sigma_h"].to_numpy(float)[rows]
+        sigma = np.where(np.isfinite(column), column, sigma)
+    return sigma
+
+
+def ins_dominated(mission: Mission, solution, config: FilterConfig) -> pd.Series:
+    """Mask over ``solution.innovations``: the samples whose S is dominated by the INS.
+
+    Those are the DVL samples ending a gap (``_dvl_gap_ends``) and the position fixes taken
+    more than DVL_GAP_S after the last DVL sample or whose prior horizontal position
+    variance (the solution's sigma_north/east at the output epoch before the fix, a
+    workaround for the record holding no S) is at least INS_FRACTION of S.
+
+    Parameters
+    ----------
+    mission : navfusion.io.Mission
+        The mission processed.
+    solution : navfusion.solution.Solution
+        The run.
+    config : FilterConfig
+        Its filter (for the fixes' sigma_scale).
+
+    Returns
+    -------
+    pandas.Series
+        Boolean, aligned with the innovations.
+    """
+    inn = solution.innovations
+    mask = pd.Series(False, index=inn.index)
+    dvl = inn[inn["stream"] == "dvl"]
+    if len(dvl):
+        mask.loc[dvl.index] = _dvl_gap_ends(dvl)
+    dvl_t = dvl["t"].to_numpy(float)
+    table = solution.solution
+    t_out = table["t"].to_numpy(float)
+    var_h = 0.5 * (table["sigma_north"].to_numpy(float) ** 2
+                   + table["sigma_east"].to_numpy(float) ** 2)  # fmt: skip
+    for stream in POSITION_FIXES:
+        fixes = inn[inn["stream"] == stream]
+        if not len(fixes):
+            continue
+        t = fixes["t"].to_numpy(float)
+        scale = getattr(config.aiding, stream).sigma_scale
+        r = (_fix_sigma(mission, stream, t) * scale) ** 2
+        before = np.clip(np.searchsorted(t_out, t, side="left") - 1, 0, len(t_out) - 1)
+        p = var_h[before]
+        dominated = p >= INS_FRACTION * (p + r)
+        if dvl_t.size:
+            last = np.searchsorted(dvl_t, t, side="right") - 1
+            since = np.where(last >= 0, t - dvl_t[np.maximum(last, 0)], np.inf)
+            dominated |= since > DVL_GAP_S
+        mask.loc[fixes.index] = dominated
+    return mask
+
+
+# ------------------------------------------------------------------ the search
+
+
+@dataclass
+class TuneResult:
+    """What ``tune`` found.
+
+    ``base``/``tuned``: the filter before and after; ``before``/``after``: stream_table of
+    their runs; ``coverage_before``/``coverage_after``: fix_coverage (share, fixes);
+    ``ins_c2``: pooled c^2 of the INS-dominated samples (before, after) and their number;
+    ``imu_search``: one row per IMU candidate tried (noise_scale, bias_scale, c2);
+    ``passes``: forward passes run; ``solution``: the tuned filter's run; ``mission``: the
+    mission's name as the TOML records it.
+    """
+
+    base: FilterConfig
+    tuned: FilterConfig
+    before: pd.DataFrame
+    after: pd.DataFrame
+    coverage_before: tuple[float, int]
+    coverage_after: tuple[float, int]
+    ins_c2: tuple[float, float, int]
+    imu_search: pd.DataFrame
+    passes: int
+    solution: object
+    mission: str
+    log: list[str] = field(default_factory=list)
+
+    def scales(self) -> dict[str, float]:
+        """sigma_scale of every tuned stream, and imu.noise_scale / imu.bias_scale."""
+        out = {name: getattr(self.tuned.aiding, name).sigma_scale for name in self.after.index
+               if getattr(self.tuned.aiding, name, None) is not None}  # fmt: skip
+        out["imu.noise_scale"] = self.tuned.imu.noise_scale
+        out["imu.bias_scale"] = self.tuned.imu.bias_scale
+        return out
+
+    def table(self) -> pd.DataFrame:
+        """Before/after per stream: rows, refused %, median and mean NIS/dof, the scale."""
+        rows = []
+        for name in self.after.index.union(self.before.index, sort=False):
+            b = self.before.loc[name] if name in self.before.index else None
+            a = self.after.loc[name] if name in self.after.index else None
+            aid = getattr(self.tuned.aiding, name, None)
+            base_aid = getattr(self.base.aiding, name, None)
+            rows.append({
+                "stream": name,
+                "rows": int((a if a is not None else b)["rows"]),
+                "refused_pct_before": b["refused_pct"] if b is not None else math.nan,
+                "refused_pct_after": a["refused_pct"] if a is not None else math.nan,
+                "median_nis_dof_before": b["median_nis_dof"] if b is not None else math.nan,
+                "median_nis_dof_after": a["median_nis_dof"] if a is not None else math.nan,
+                "mean_nis_dof_before": b["mean_nis_dof"] if b is not None else math.nan,
+                "mean_nis_dof_after": a["mean_nis_dof"] if a is not None else math.nan,
+                "scale_before": base_aid.sigma_scale if base_aid is not None else math.nan,
+                "scale": aid.sigma_scale if aid is not None else math.nan,
+            })  # fmt: skip
+        return pd.DataFrame(rows)
+
+
+def mission_name(mission: Mission) -> str:
+    """The folder's name, else the simulated scenario's, else "in-memory mission"."""
+    if mission.path is not None:
+        return Path(mission.path).resolve().name
+    scenario = mission.settings.scenario or {}
+    if scenario.get("name"):
+        seed = scenario.get("seed")
+        return f"{scenario['name']}" + (f" (seed {seed})" if seed is not None else "")
+    return "in-memory mission"
+
+
+def _base_config(filter) -> FilterConfig:
+    return filter if isinstance(filter, FilterConfig) else load_filter(filter)
+
+
+def _with_scales(config: FilterConfig, scales: dict[str, float], imu=None) -> FilterConfig:
+    for name, value in scales.items():
+        config = config.with_aid(name, sigma_scale=float(value))
+    if imu is not None:
+        update = {"noise_scale": float(imu[0]), "bias_scale": float(imu[1])}
+        config = config.model_copy(update={"imu": config.imu.model_copy(update=update)})
+    return config
+
+
+def _r_samples(inn: pd.DataFrame, ins_mask: pd.Series, stream: str) -> pd.DataFrame:
+    """The stream's samples whose S is dominated by its own R."""
+    return inn[(inn["stream"] == stream) & ~ins_mask]
+
+
+def tune(
+    mission_or_path: Mission | str | Path,
+    filter: str | Path | FilterConfig = "ins-dvl",
+    *,
+    imu_grid: tuple[float, ...] = IMU_GRID,
+    max_iterations: int = MAX_ITERATIONS,
+    tolerance: float = TOLERANCE,
+    floor: float = FLOOR,
+    log: Callable[[str], None] | None = None,
+) -> TuneResult:
+    """Estimate the filter's per-stream sigma scales and IMU noise/bias scales from a mission.
+
+    Innovation-based covariance matching (Mehra 1970; Mohamed and Schwarz 1999), made
+    robust with medians (module docstring): (1) the R loop sets each stream's sigma_scale
+    from its R-dominated samples; (2) the IMU's noise_scale and bias_scale are chosen on
+    the INS-dominated samples (``ins_dominated``): first one common factor from
+    ``imu_grid``, then the bias factor alone at that noise factor, the candidate whose
+    pooled c^2 is nearest 1; (1,1) is kept while its c^2 lies inside the band of a
+    consistent median (``median_band``); (3) when the IMU scales changed, the R loop again.
+
+    Parameters
+    ----------
+    mission_or_path : Mission or path
+        The mission (truth, if any, is never read).
+    filter : str, Path or FilterConfig
+        The filter to start from (its own scales are the starting point).
+    imu_grid : tuple of float
+        Candidate IMU factors.
+    max_iterations : int
+        Forward passes per R loop at most.
+    tolerance : float
+        |c^2 - 1| under which a stream counts as converged.
+    floor : float
+        Lowest scale ever set.
+    log : callable, optional
+        Called with one line per pass (progress).
+
+    Returns
+    -------
+    TuneResult
+    """
+    from navfusion.pipeline import process
+
+    mission = mission_or_path
+    if not isinstance(mission, Mission):
+        mission = load_mission(mission)
+    base = _base_config(filter)
+    lines: list[str] = []
+    passes = 0
+
+    def say(text: str) -> None:
+        lines.append(text)
+        if log is not None:
+            log(text)
+
+    def run(config: FilterConfig):
+        nonlocal passes
+        passes += 1
+        return process(mission, filter=config, smooth=False)
+
+    first = run(base)
+    if first.innovations is None or not len(first.innovations):
+        raise MissionError(
+            mission.path or "mission",
+            f"filter {base.name or 'given'!r} gated no measurement on this mission: "
+            "nothing to tune (a Kalman filter with aids is needed)",
+        )
+    tunable = [name for name in first.innovations["stream"].unique()
+               if getattr(base.aiding, name, None) is not None]  # fmt: skip
+
+    def r_loop(config: FilterConfig, solution, label: str):
+        for iteration in range(max_iterations):
+            inn = solution.innovations
+            mask = ins_dominated(mission, solution, config)
+            update, worst = {}, 0.0
+            for name in tunable:
+                g = _r_samples(inn, mask, name)
+                if len(g) < MIN_SAMPLES:
+                    continue
+                c2 = nis_scale(g["nis"], g["dof"])
+                old = getattr(config.aiding, name).sigma_scale
+                new = max(floor, old * math.sqrt(c2))
+                if abs(c2 - 1.0) > tolerance and new != old:
+                    update[name] = new
+                    worst = max(worst, abs(math.log(c2)))
+            if not update:
+                break
+            say(f"{label} pass {iteration + 1}: " + ", ".join(
+                f"{k} sigma_scale {getattr(config.aiding, k).sigma_scale:.3g} -> {v:.3g}"
+                for k, v in update.items()))  # fmt: skip
+            config = _with_scales(config, update)
+            solution = run(config)
+        return config, solution
+
+    config, solution = r_loop(base, first, "R")
+
+    # the INS: judged where H P H^T dominates S
+    mask = ins_dominated(mission, solution, config)
+    judged = solution.innovations[mask]
+    n_ins = len(judged)
+    c2_before = nis_scale(judged["nis"], judged["dof"]) if n_ins else math.nan
+    search = [{"noise_scale": config.imu.noise_scale, "bias_scale": config.imu.bias_scale,
+               "c2": c2_before}]  # fmt: skip
+    c2_after = c2_before
+    if n_ins >= MIN_INS_SAMPLES:
+        dof = float(np.median(judged["dof"]))
+        lo, hi = _ratio_band(n_ins, dof)
+        if not lo <= c2_before <= hi:
+            say(f"INS: {n_ins} INS-dominated samples have c^2 {c2_before:.3g} "
+                f"(band {lo:.3g}-{hi:.3g}): searching the IMU scales")  # fmt: skip
+            base_imu = (config.imu.noise_scale, config.imu.bias_scale)
+            cache = {(1.0, 1.0): (c2_before, config, solution)}
+
+            def trial(kn: float, kb: float):
+                if (kn, kb) not in cache:
+                    candidate = _with_scales(config, {}, (base_imu[0] * kn, base_imu[1] * kb))
+                    sol = run(candidate)
+                    # the same samples, by time and stream, in the candidate's record
+                    c2 = _same_samples_c2(sol.innovations, judged)
+                    cache[(kn, kb)] = (c2, candidate, sol)
+                    search.append({"noise_scale": candidate.imu.noise_scale,
+                                   "bias_scale": candidate.imu.bias_scale, "c2": c2})  # fmt: skip
+                    say(f"INS: noise_scale {candidate.imu.noise_scale:.3g}, bias_scale "
+                        f"{candidate.imu.bias_scale:.3g}: c^2 {c2:.3g}")  # fmt: skip
+                return cache[(kn, kb)][0]
+
+            def distance(key):
+                return abs(math.log(max(cache[key][0], 1e-12)))
+
+            for k in imu_grid:
+                trial(k, k)
+            best = min(cache, key=distance)
+            for kb in imu_grid:
+                trial(best[0], kb)
+            best = min(cache, key=distance)
+            c2_after, config, solution = cache[best]
+            if best != (1.0, 1.0):
+                config, solution = r_loop(config, solution, "R (after IMU)")
+                c2_after = _same_samples_c2(solution.innovations, judged)
+        else:
+            say(f"INS: {n_ins} INS-dominated samples have c^2 {c2_before:.3g}, inside the "
+                f"band {lo:.3g}-{hi:.3g}: IMU scales kept")  # fmt: skip
+    else:
+        say(
+            f"INS: {n_ins} INS-dominated samples (fewer than {MIN_INS_SAMPLES}): the IMU "
+            "scales are not observable on this mission and are kept"
+        )
+
+    tuned = config.model_copy(update={"name": f"{base.name or 'filter'}-tuned"})
+    return TuneResult(
+        base=base, tuned=tuned,
+        before=stream_table(first), after=stream_table(solution),
+        coverage_before=fix_coverage(first.innovations),
+        coverage_after=fix_coverage(solution.innovations),
+        ins_c2=(c2_before, c2_after, n_ins),
+        imu_search=pd.DataFrame(search), passes=passes, solution=solution,
+        mission=mission_name(mission), log=lines,
+    )  # fmt: skip
+
+
+def _same_samples_c2(innovations: pd.DataFrame, judged: pd.DataFrame) -> float:
+    """c^2 of the samples of ``judged`` (by stream and time) in another run's record."""
+    keys = pd.MultiIndex.from_frame(judged[["stream", "t"]])
+    other = innovations.set_index(["stream", "t"])
+    found = other.loc[other.index.intersection(keys)]
+    return nis_scale(found["nis"], found["dof"]) if len(found) else math.nan
+
+
+# ------------------------------------------------------------------ the TOML
+
+
+TUNED_MARK = " | tuned on "
+
+
+def tuned_toml(result: TuneResult, filter=None) -> dict:
+    """The tuned filter as a TOML table: the base file's own keys (when it came from a
+    file), with the tuned sigma_scale of every aid, [imu] noise_scale and bias_scale, and
+    a description naming the mission it was tuned on.
+
+    Parameters
+    ----------
+    result : TuneResult
+    filter : str, Path or FilterConfig, optional
+        What ``tune`` was given; a name or path is re-read so that keys left at their
+        defaults stay as the file wrote them.
+
+    Returns
+    -------
+    dict
+    """
+    if filter is not None and not isinstance(filter, FilterConfig):
+        data = read_toml(entry_path("filters", filter))
+    else:
+        data = result.base.model_dump(mode="json", exclude_none=True, exclude={"name"})
+    data = {k: v for k, v in data.items() if k != "name"}
+    description = result.base.description.split(TUNED_MARK)[0]
+    data["description"] = f"{description}{TUNED_MARK}{result.mission}"
+    imu = dict(data.get("imu", {}))
+    imu["noise_scale"] = _rounded(result.tuned.imu.noise_scale)
+    imu["bias_scale"] = _rounded(result.tuned.imu.bias_scale)
+    data["imu"] = imu
+    aiding = {k: dict(v) for k, v in data.get("aiding", {}).items()}
+    for name, table in aiding.items():
+        aid = getattr(result.tuned.aiding, name, None)
+        if aid is not None:
+            table["sigma_scale"] = _rounded(aid.sigma_scale)
+    data["aiding"] = aiding
+    return data
+
+
+def _rounded(x: float) -> float:
+    return float(f"{x:.4g}")
+
+
+def write_filter(result: TuneResult, path: str | Path, filter=None) -> Path:
+    """Write the tuned filter TOML (``tuned_toml``) with a header naming the mission, the
+    base filter and the method; it loads with navfusion.filter.config.load_filter.
+
+    Parameters
+    ----------
+    result : TuneResult
+    path : str or Path
+        File to write.
+    filter : str, Path or FilterConfig, optional
+        What ``tune`` was given (``tuned_toml``).
+
+    Returns
+    -------
+    Path
+    """
+    import tomli_w
+
+    path = Path(path)
+    data = tuned_toml(result, filter)
+    parse_filter(data, path)  # what is written must load
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    scales = ", ".join(f"{k} {v:.3g}" for k, v in result.scales().items())
+    header = (
+        f"# Tuned by `navfusion tune` on mission {result.mission} from filter "
+        f"{result.base.name or 'given'} ({stamp}).\n"
+        "# Innovation covariance matching (Mehra 1970; Mohamed and Schwarz 1999) with medians:\n"
+        "# sigma_scale per aid from its R-dominated innovations, [imu] scales from the\n"
+        "# INS-dominated ones (docs/filter.md, Self-tuning).\n"
+        f"# Scales: {scales}.\n\n"
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(header + tomli_w.dumps(data))
+    return path
