@@ -54,6 +54,7 @@ MIN_SAMPLES = 10  # gated samples a stream needs before its R is tuned
 MIN_INS_SAMPLES = 5  # INS-dominated samples needed before the IMU scales are searched
 DVL_GAP_S = 10.0  # a DVL gap this long lets the INS drift: its end judges the INS
 INS_FRACTION = 0.5  # a fix whose prior position variance is this share of S judges the INS
+FIX_SETTLE_S = 120.0  # after a DVL gap the INS's position error takes fixes to remove
 COVERAGE_PROBABILITY = 0.9973  # "3 sigma" of a Gaussian, two-sided
 BAND_PROBABILITY = 0.95
 
@@ -238,13 +239,16 @@ def _fix_sigma(mission: Mission, stream: str, t: np.ndarray) -> np.ndarray:
     return sigma
 
 
-def ins_dominated(mission: Mission, solution, config: FilterConfig) -> pd.Series:
-    """Mask over ``solution.innovations``: the samples whose S is dominated by the INS.
+def dominance(mission: Mission, solution, config: FilterConfig) -> pd.Series:
+    """Label each gated sample by what dominates its S: "R", "INS" or "" (neither clearly).
 
-    Those are the DVL samples ending a gap (``_dvl_gap_ends``) and the position fixes taken
-    more than DVL_GAP_S after the last DVL sample or whose prior horizontal position
-    variance (the solution's sigma_north/east at the output epoch before the fix, a
-    workaround for the record holding no S) is at least INS_FRACTION of S.
+    Where the mission has a DVL its gaps (no gated DVL sample for DVL_GAP_S) are when the
+    INS drifts: the DVL samples that end a gap (``_dvl_gap_ends``) and the position fixes
+    taken in a gap or within FIX_SETTLE_S after one are "INS"; other streams' samples in a
+    gap are "" (their innovations then carry the INS's error too); the rest are "R". A
+    position fix whose prior horizontal variance (the solution's sigma_north/east at the
+    output epoch before it: the record holds no S) is at least INS_FRACTION of S is "INS"
+    in every case. Without a DVL, the other fixes are "R" and every other sample too.
 
     Parameters
     ----------
@@ -258,14 +262,29 @@ def ins_dominated(mission: Mission, solution, config: FilterConfig) -> pd.Series
     Returns
     -------
     pandas.Series
-        Boolean, aligned with the innovations.
+        Of str, aligned with ``solution.innovations``.
     """
     inn = solution.innovations
-    mask = pd.Series(False, index=inn.index)
+    label = pd.Series("R", index=inn.index, dtype=object)
     dvl = inn[inn["stream"] == "dvl"]
-    if len(dvl):
-        mask.loc[dvl.index] = _dvl_gap_ends(dvl)
     dvl_t = dvl["t"].to_numpy(float)
+    if len(dvl):
+        ends = _dvl_gap_ends(dvl)
+        label.loc[dvl.index[ends]] = "INS"
+        t = inn["t"].to_numpy(float)
+        last = np.searchsorted(dvl_t, t, side="right") - 1
+        since = np.where(last >= 0, t - dvl_t[np.maximum(last, 0)], np.inf)
+        nxt = np.minimum(last + 1, len(dvl_t) - 1)
+        in_gap = (since > DVL_GAP_S) | ((dvl_t[nxt] - t > DVL_GAP_S) & (last + 1 < len(dvl_t)))
+        in_gap &= inn["stream"].to_numpy() != "dvl"
+        gap_end_t = dvl_t[np.flatnonzero(np.diff(dvl_t) > DVL_GAP_S) + 1]
+        settling = np.zeros(len(t), bool)
+        if gap_end_t.size:
+            k = np.searchsorted(gap_end_t, t, side="right") - 1
+            settling = (k >= 0) & (t - gap_end_t[np.maximum(k, 0)] < FIX_SETTLE_S)
+        fix = inn["stream"].isin(POSITION_FIXES).to_numpy()
+        label[in_gap & ~fix] = ""
+        label[(in_gap | settling) & fix] = "INS"
     table = solution.solution
     t_out = table["t"].to_numpy(float)
     var_h = 0.5 * (table["sigma_north"].to_numpy(float) ** 2
@@ -279,13 +298,8 @@ def ins_dominated(mission: Mission, solution, config: FilterConfig) -> pd.Series
         r = (_fix_sigma(mission, stream, t) * scale) ** 2
         before = np.clip(np.searchsorted(t_out, t, side="left") - 1, 0, len(t_out) - 1)
         p = var_h[before]
-        dominated = p >= INS_FRACTION * (p + r)
-        if dvl_t.size:
-            last = np.searchsorted(dvl_t, t, side="right") - 1
-            since = np.where(last >= 0, t - dvl_t[np.maximum(last, 0)], np.inf)
-            dominated |= since > DVL_GAP_S
-        mask.loc[fixes.index] = dominated
-    return mask
+        label.loc[fixes.index[p >= INS_FRACTION * (p + r)]] = "INS"
+    return label
 
 
 # ------------------------------------------------------------------ the search
@@ -371,9 +385,9 @@ def _with_scales(config: FilterConfig, scales: dict[str, float], imu=None) -> Fi
     return config
 
 
-def _r_samples(inn: pd.DataFrame, ins_mask: pd.Series, stream: str) -> pd.DataFrame:
+def _r_samples(inn: pd.DataFrame, label: pd.Series, stream: str) -> pd.DataFrame:
     """The stream's samples whose S is dominated by its own R."""
-    return inn[(inn["stream"] == stream) & ~ins_mask]
+    return inn[(inn["stream"] == stream) & (label == "R")]
 
 
 def tune(
@@ -391,7 +405,7 @@ def tune(
     Innovation-based covariance matching (Mehra 1970; Mohamed and Schwarz 1999), made
     robust with medians (module docstring): (1) the R loop sets each stream's sigma_scale
     from its R-dominated samples; (2) the IMU's noise_scale and bias_scale are chosen on
-    the INS-dominated samples (``ins_dominated``): first one common factor from
+    the INS-dominated samples (``dominance``): first one common factor from
     ``imu_grid``, then the bias factor alone at that noise factor, the candidate whose
     pooled c^2 is nearest 1; (1,1) is kept while its c^2 lies inside the band of a
     consistent median (``median_band``); (3) when the IMU scales changed, the R loop again.
@@ -446,13 +460,13 @@ def tune(
     tunable = [name for name in first.innovations["stream"].unique()
                if getattr(base.aiding, name, None) is not None]  # fmt: skip
 
-    def r_loop(config: FilterConfig, solution, label: str):
+    def r_loop(config: FilterConfig, solution, stage: str):
         for iteration in range(max_iterations):
             inn = solution.innovations
-            mask = ins_dominated(mission, solution, config)
+            label = dominance(mission, solution, config)
             update, worst = {}, 0.0
             for name in tunable:
-                g = _r_samples(inn, mask, name)
+                g = _r_samples(inn, label, name)
                 if len(g) < MIN_SAMPLES:
                     continue
                 c2 = nis_scale(g["nis"], g["dof"])
@@ -463,7 +477,7 @@ def tune(
                     worst = max(worst, abs(math.log(c2)))
             if not update:
                 break
-            say(f"{label} pass {iteration + 1}: " + ", ".join(
+            say(f"{stage} pass {iteration + 1}: " + ", ".join(
                 f"{k} sigma_scale {getattr(config.aiding, k).sigma_scale:.3g} -> {v:.3g}"
                 for k, v in update.items()))  # fmt: skip
             config = _with_scales(config, update)
@@ -473,8 +487,7 @@ def tune(
     config, solution = r_loop(base, first, "R")
 
     # the INS: judged where H P H^T dominates S
-    mask = ins_dominated(mission, solution, config)
-    judged = solution.innovations[mask]
+    judged = solution.innovations[dominance(mission, solution, config) == "INS"]
     n_ins = len(judged)
     c2_before = nis_scale(judged["nis"], judged["dof"]) if n_ins else math.nan
     search = [{"noise_scale": config.imu.noise_scale, "bias_scale": config.imu.bias_scale,
