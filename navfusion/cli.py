@@ -92,10 +92,15 @@ def process(
         int | None,
         typer.Option(min=1, help="Threads for the smoother's replay (default: one per CPU)."),
     ] = None,
+    tune: Annotated[
+        bool, typer.Option("--tune", help="Tune the filter on this mission first (see tune).")
+    ] = False,
 ) -> None:
     """Run the navigation filter over a mission and write solution.csv and metrics.json."""
     from navfusion.pipeline import process as run_process
 
+    if tune:  # the tuned filter, written into the output folder, is the one processed
+        filter = str(_tune_and_print(mission, filter, out / f"{Path(filter).stem}-tuned.toml"))
     solution = run_process(
         mission, filter=filter, smooth=smooth, rate_hz=rate, progress=True, debug=debug,
         threads=threads,
@@ -146,6 +151,66 @@ def run(
         scheduler=scheduler, workers=workers, progress=True,
     )  # fmt: skip
     console.print(f"report -> {report_path}", highlight=False, soft_wrap=True)
+
+
+@app.command("tune")
+@_reports_errors
+def tune_filter(
+    mission: Annotated[Path, typer.Argument(help="Mission folder.")],
+    out: Annotated[Path, typer.Option("--out", help="Tuned filter TOML to write.")],
+    filter: Annotated[
+        str, typer.Option("--filter", help="Filter to start from: filters/ name or TOML path.")
+    ] = "ins-dvl",
+) -> None:
+    """Estimate the filter's noise scales from the mission's own innovations (covariance
+    matching, docs/filter.md "Self-tuning") and write them as a filter TOML."""
+    _tune_and_print(mission, filter, out)
+
+
+def _tune_and_print(mission: Path, filter: str, toml_path: Path) -> Path:
+    """Tune, write the TOML and print the before/after table per stream and the fixes'
+    3-sigma coverage; the TOML's path."""
+    import math
+
+    from navfusion.tuning import tune, write_filter
+
+    t0 = time.perf_counter()
+    result = tune(mission, filter, log=lambda line: console.print(f"  {line}", style="dim"))
+    path = write_filter(result, toml_path, filter)
+
+    def pair(a, b, fmt="{:.3g}"):
+        text = [("-" if math.isnan(v) else fmt.format(v)) for v in (a, b)]
+        return text[1] if text[0] == text[1] else f"{text[0]} -> {text[1]}"
+
+    table = Table(title=f"tune {filter} on {result.mission}: before -> after")
+    for col in ("stream", "rows", "refused %", "median NIS/dof", "mean NIS/dof", "sigma_scale"):
+        table.add_column(col, justify="left" if col == "stream" else "right")
+    for r in result.table().itertuples():
+        table.add_row(
+            r.stream, str(r.rows), pair(r.refused_pct_before, r.refused_pct_after, "{:.1f}"),
+            pair(r.median_nis_dof_before, r.median_nis_dof_after),
+            pair(r.mean_nis_dof_before, r.mean_nis_dof_after),
+            pair(r.scale_before, r.scale),
+        )  # fmt: skip
+    console.print(table)
+    base, tuned = result.base.imu, result.tuned.imu
+    c2_before, c2_after, n_ins = result.ins_c2
+    console.print(
+        f"imu: noise_scale {pair(base.noise_scale, tuned.noise_scale)}, bias_scale "
+        f"{pair(base.bias_scale, tuned.bias_scale)} (judged on {n_ins} INS-dominated "
+        f"samples, NIS scale {pair(c2_before, c2_after)})", highlight=False,
+    )  # fmt: skip
+    (share_b, n_fixes), (share_a, _) = result.coverage_before, result.coverage_after
+    if n_fixes:
+        console.print(
+            f"position fixes inside 3 sigma: {pair(100 * share_b, 100 * share_a, '{:.1f}')} % "
+            f"of {n_fixes}", highlight=False,
+        )  # fmt: skip
+    console.print(
+        f"-> {path} ({result.passes} forward passes, {time.perf_counter() - t0:.1f} s)",
+        highlight=False, soft_wrap=True,
+    )  # fmt: skip
+    return path
 
 
 import_app = typer.Typer(help="Turn instrument files into a mission folder.", no_args_is_help=True)
