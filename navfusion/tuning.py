@@ -38,9 +38,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from scipy.optimize import brentq
-from scipy.stats import chi2
+from scipy.stats import beta, chi2
 
 from navfusion.catalog import entry_path, read_toml
+from navfusion.deadreckoning import is_dvl_ahrs
 from navfusion.errors import MissionError
 from navfusion.filter.config import FilterConfig, load_filter, parse_filter
 from navfusion.io import Mission, load_mission
@@ -57,6 +58,8 @@ INS_FRACTION = 0.5  # a fix whose prior position variance is this share of S jud
 FIX_SETTLE_S = 120.0  # after a DVL gap the INS's position error takes fixes to remove
 COVERAGE_PROBABILITY = 0.9973  # "3 sigma" of a Gaussian, two-sided
 BAND_PROBABILITY = 0.95
+# a stated figure is moved only when its c^2 is outside this band of a consistent median
+SIGNIFICANCE = 0.99
 
 
 def nis_scale(nis: np.ndarray, dof: np.ndarray) -> float:
@@ -103,9 +106,10 @@ def nis_scale(nis: np.ndarray, dof: np.ndarray) -> float:
 def median_band(n: int, dof: float, probability: float = BAND_PROBABILITY) -> tuple[float, float]:
     """Band of the median NIS/dof of ``n`` chi-square(dof) samples of a consistent filter.
 
-    The sample median's CDF value is about normal with mean 1/2 and standard deviation
-    1/(2 sqrt(n)) (the median of n uniforms, asymptotically); the band maps its two-sided
-    ``probability`` interval through the chi-square quantile, divided by dof.
+    The CDF values of the samples are uniform, and the median of n uniforms is the k-th
+    order statistic, Beta(k, n + 1 - k) with k = (n + 1)/2 (David and Nagaraja 2003,
+    "Order statistics", sec. 2.1); its two-sided ``probability`` interval is mapped
+    through the chi-square quantile and divided by dof.
 
     Parameters
     ----------
@@ -121,21 +125,15 @@ def median_band(n: int, dof: float, probability: float = BAND_PROBABILITY) -> tu
     tuple of float
         (low, high) of median(NIS)/dof.
     """
-    z = float(np.sqrt(2.0) * _erfinv(probability))
-    half = z * 0.5 / math.sqrt(max(n, 1))
-    lo, hi = max(0.5 - half, 1e-9), min(0.5 + half, 1 - 1e-9)
+    k = (max(n, 1) + 1) / 2.0
+    tails = [(1.0 - probability) / 2.0, (1.0 + probability) / 2.0]
+    lo, hi = beta.ppf(tails, k, max(n, 1) + 1 - k)
     return float(chi2.ppf(lo, dof) / dof), float(chi2.ppf(hi, dof) / dof)
 
 
-def _erfinv(p: float) -> float:
-    from scipy.special import erfinv
-
-    return float(erfinv(p))
-
-
-def _ratio_band(n: int, dof: float) -> tuple[float, float]:
+def _ratio_band(n: int, dof: float, probability: float = SIGNIFICANCE) -> tuple[float, float]:
     """``median_band`` as c^2: the band divided by the chi-square median per dof."""
-    lo, hi = median_band(n, dof)
+    lo, hi = median_band(n, dof, probability)
     median = chi2.median(dof) / dof
     return lo / median, hi / median
 
@@ -436,6 +434,11 @@ def tune(
     mission = mission_or_path
     if not isinstance(mission, Mission):
         mission = load_mission(mission)
+    if not isinstance(filter, FilterConfig) and is_dvl_ahrs(filter):
+        raise MissionError(
+            entry_path("filters", filter), "a dvl-ahrs dead reckoning has no innovations: "
+            "nothing to tune (tune an inertial filter)",
+        )  # fmt: skip
     base = _base_config(filter)
     lines: list[str] = []
     passes = 0
@@ -460,21 +463,25 @@ def tune(
     tunable = [name for name in first.innovations["stream"].unique()
                if getattr(base.aiding, name, None) is not None]  # fmt: skip
 
+    moving: set[str] = set()  # streams whose data contradict their stated figure
+
     def r_loop(config: FilterConfig, solution, stage: str):
         for iteration in range(max_iterations):
             inn = solution.innovations
             label = dominance(mission, solution, config)
-            update, worst = {}, 0.0
+            update = {}
             for name in tunable:
                 g = _r_samples(inn, label, name)
                 if len(g) < MIN_SAMPLES:
                     continue
                 c2 = nis_scale(g["nis"], g["dof"])
+                lo, hi = _ratio_band(len(g), float(np.median(g["dof"])))
+                if not lo <= c2 <= hi:
+                    moving.add(name)
                 old = getattr(config.aiding, name).sigma_scale
                 new = max(floor, old * math.sqrt(c2))
-                if abs(c2 - 1.0) > tolerance and new != old:
+                if name in moving and abs(c2 - 1.0) > tolerance and new != old:
                     update[name] = new
-                    worst = max(worst, abs(math.log(c2)))
             if not update:
                 break
             say(f"{stage} pass {iteration + 1}: " + ", ".join(
