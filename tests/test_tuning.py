@@ -97,6 +97,39 @@ def test_a_mission_stated_right_keeps_every_scale_near_one(survey):
         _tuned_median_inside_band(result, stream)
 
 
+def test_an_imu_stated_five_times_too_good_inflates_the_imu_not_the_sensors():
+    """Tactical IMU whose four mission.toml figures are a fifth of the simulator's, with
+    two 100 s DVL gaps across turns: the fixes in and after the gaps judge the INS."""
+    from navfusion.sim.scenario import load_scenario, simulate
+
+    spec, _ = load_scenario("usbl-survey")
+    leg = {"altitude": 20.0, "rpm": 700, "duration": 150}
+    spec = spec.model_copy(
+        update={
+            "plan": [{"heading_deg": h, **leg} for h in (0.0, 90.0, 180.0)],
+            "sensors": spec.sensors.model_copy(update={"imu": "imu-tactical"}),
+            "rates": spec.rates.model_copy(update={"imu": 50.0}),
+            "dropouts": spec.dropouts.model_copy(
+                update={"gaps": {"dvl": [[100.0, 200.0], [250.0, 350.0]]}}
+            ),
+            "vehicle": spec.vehicle.model_copy(
+                update={"initial_depth": 100.0, "initial_speed": 1.5}
+            ),
+        }
+    )
+    mission = simulate(spec, seed=0)
+    figures = mission.settings.imu.figures()
+    for key, value in figures.items():
+        setattr(mission.settings.imu, key, value / 5)
+    result = tune(mission, FILTER, imu_grid=(1.0, 3.0))
+    assert result.tuned.imu.noise_scale == 3.0
+    for name in ("dvl", "depth", "usbl"):  # stated right: not bent to absorb the INS
+        assert abs(getattr(result.tuned.aiding, name).sigma_scale - 1.0) < 0.2, name
+    c2_before, c2_after, n = result.ins_c2
+    assert n >= 30 and c2_before > 3.0 and 0.6 < c2_after < 1.6
+    assert result.coverage_after[0] > result.coverage_before[0]
+
+
 def test_nis_scale_is_the_inflation_of_chi_square_samples_and_ignores_outliers():
     rng = np.random.default_rng(5)
     nis = 2.5 * rng.chisquare(3, 4000)
