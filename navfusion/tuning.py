@@ -199,14 +199,23 @@ def stream_table(solution) -> pd.DataFrame:
 # ------------------------------------------------------------------ who dominates S
 
 
-def _dvl_gap_ends(dvl: pd.DataFrame) -> np.ndarray:
-    """Mask of DVL samples that end a gap of at least DVL_GAP_S: the first gated sample
-    after it and every following one up to the first the gate accepted (their NIS is the
-    velocity error the INS accumulated across the gap)."""
+def _gap_starts(t: np.ndarray, t0: float) -> np.ndarray:
+    """Indices of the DVL samples that end a gap of at least DVL_GAP_S; the first sample
+    too when the run began more than DVL_GAP_S before it (a descent to bottom lock)."""
+    starts = np.flatnonzero(np.diff(t) > DVL_GAP_S) + 1
+    if len(t) and t[0] - t0 > DVL_GAP_S:
+        starts = np.r_[0, starts]
+    return starts
+
+
+def _dvl_gap_ends(dvl: pd.DataFrame, t0: float) -> np.ndarray:
+    """Mask of DVL samples that end a gap of at least DVL_GAP_S (``_gap_starts``): the
+    first gated sample after it and every following one up to the first the gate
+    accepted (their NIS is the velocity error the INS accumulated across the gap)."""
     t = dvl["t"].to_numpy(float)
     accepted = dvl["accepted"].to_numpy(bool)
     mask = np.zeros(len(t), bool)
-    starts = np.flatnonzero(np.diff(t) > DVL_GAP_S) + 1
+    starts = _gap_starts(t, t0)
     for k in starts:
         j = k
         while j < len(t):
@@ -267,7 +276,8 @@ def dominance(mission: Mission, solution, config: FilterConfig) -> pd.Series:
     dvl = inn[inn["stream"] == "dvl"]
     dvl_t = dvl["t"].to_numpy(float)
     if len(dvl):
-        ends = _dvl_gap_ends(dvl)
+        t0 = float(solution.solution["t"].iloc[0])
+        ends = _dvl_gap_ends(dvl, t0)
         label.loc[dvl.index[ends]] = "INS"
         t = inn["t"].to_numpy(float)
         last = np.searchsorted(dvl_t, t, side="right") - 1
@@ -275,7 +285,7 @@ def dominance(mission: Mission, solution, config: FilterConfig) -> pd.Series:
         nxt = np.minimum(last + 1, len(dvl_t) - 1)
         in_gap = (since > DVL_GAP_S) | ((dvl_t[nxt] - t > DVL_GAP_S) & (last + 1 < len(dvl_t)))
         in_gap &= inn["stream"].to_numpy() != "dvl"
-        gap_end_t = dvl_t[np.flatnonzero(np.diff(dvl_t) > DVL_GAP_S) + 1]
+        gap_end_t = dvl_t[_gap_starts(dvl_t, t0)]
         settling = np.zeros(len(t), bool)
         if gap_end_t.size:
             k = np.searchsorted(gap_end_t, t, side="right") - 1
