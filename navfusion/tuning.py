@@ -53,6 +53,7 @@ TOLERANCE = 0.05  # |c^2 - 1| at which a stream's R is converged
 MAX_ITERATIONS = 6  # forward passes of one R loop
 MIN_SAMPLES = 10  # gated samples a stream needs before its R is tuned
 MIN_INS_SAMPLES = 5  # INS-dominated samples needed before the IMU scales are searched
+IMU_ROUNDS = 2  # IMU searches, each followed by the R loop, while the INS is inconsistent
 DVL_GAP_S = 10.0  # a DVL gap this long lets the INS drift: its end judges the INS
 INS_FRACTION = 0.5  # a fix whose prior position variance is this share of S judges the INS
 FIX_SETTLE_S = 120.0  # after a DVL gap the INS's position error takes fixes to remove
@@ -503,56 +504,54 @@ def tune(
 
     config, solution = r_loop(base, first, "R")
 
-    # the INS: judged where H P H^T dominates S
+    # the INS: judged where H P H^T dominates S, on the same samples throughout
     judged = solution.innovations[dominance(mission, solution, config) == "INS"]
     n_ins = len(judged)
     c2_before = nis_scale(judged["nis"], judged["dof"]) if n_ins else math.nan
     search = [{"noise_scale": config.imu.noise_scale, "bias_scale": config.imu.bias_scale,
                "c2": c2_before}]  # fmt: skip
     c2_after = c2_before
-    if n_ins >= MIN_INS_SAMPLES:
-        dof = float(np.median(judged["dof"]))
-        lo, hi = _ratio_band(n_ins, dof)
-        if not lo <= c2_before <= hi:
-            say(f"INS: {n_ins} INS-dominated samples have c^2 {c2_before:.3g} "
-                f"(band {lo:.3g}-{hi:.3g}): searching the IMU scales")  # fmt: skip
-            base_imu = (config.imu.noise_scale, config.imu.bias_scale)
-            cache = {(1.0, 1.0): (c2_before, config, solution)}
-
-            def trial(kn: float, kb: float):
-                if (kn, kb) not in cache:
-                    candidate = _with_scales(config, {}, (base_imu[0] * kn, base_imu[1] * kb))
-                    sol = run(candidate)
-                    # the same samples, by time and stream, in the candidate's record
-                    c2 = _same_samples_c2(sol.innovations, judged)
-                    cache[(kn, kb)] = (c2, candidate, sol)
-                    search.append({"noise_scale": candidate.imu.noise_scale,
-                                   "bias_scale": candidate.imu.bias_scale, "c2": c2})  # fmt: skip
-                    say(f"INS: noise_scale {candidate.imu.noise_scale:.3g}, bias_scale "
-                        f"{candidate.imu.bias_scale:.3g}: c^2 {c2:.3g}")  # fmt: skip
-                return cache[(kn, kb)][0]
-
-            def distance(key):
-                return abs(math.log(max(cache[key][0], 1e-12)))
-
-            for k in imu_grid:
-                trial(k, k)
-            best = min(cache, key=distance)
-            for kb in imu_grid:
-                trial(best[0], kb)
-            best = min(cache, key=distance)
-            c2_after, config, solution = cache[best]
-            if best != (1.0, 1.0):
-                config, solution = r_loop(config, solution, "R (after IMU)")
-                c2_after = _same_samples_c2(solution.innovations, judged)
-        else:
-            say(f"INS: {n_ins} INS-dominated samples have c^2 {c2_before:.3g}, inside the "
+    base_imu = (base.imu.noise_scale, base.imu.bias_scale)
+    if n_ins < MIN_INS_SAMPLES:
+        say(f"INS: {n_ins} INS-dominated samples (fewer than {MIN_INS_SAMPLES}): the IMU "
+            "scales are not observable on this mission and are kept")  # fmt: skip
+    for round_ in range(IMU_ROUNDS if n_ins >= MIN_INS_SAMPLES else 0):
+        lo, hi = _ratio_band(n_ins, float(np.median(judged["dof"])))
+        if lo <= c2_after <= hi:
+            say(f"INS: {n_ins} INS-dominated samples have c^2 {c2_after:.3g}, inside the "
                 f"band {lo:.3g}-{hi:.3g}: IMU scales kept")  # fmt: skip
-    else:
-        say(
-            f"INS: {n_ins} INS-dominated samples (fewer than {MIN_INS_SAMPLES}): the IMU "
-            "scales are not observable on this mission and are kept"
-        )
+            break
+        say(f"INS: {n_ins} INS-dominated samples have c^2 {c2_after:.3g} "
+            f"(band {lo:.3g}-{hi:.3g}): searching the IMU scales")  # fmt: skip
+        current = (config.imu.noise_scale / base_imu[0], config.imu.bias_scale / base_imu[1])
+        cache = {current: (c2_after, config, solution)}
+
+        def trial(kn: float, kb: float, cache=cache, config=config):
+            if (kn, kb) not in cache:
+                candidate = _with_scales(config, {}, (base_imu[0] * kn, base_imu[1] * kb))
+                sol = run(candidate)
+                c2 = _same_samples_c2(sol.innovations, judged)
+                cache[(kn, kb)] = (c2, candidate, sol)
+                search.append({"noise_scale": candidate.imu.noise_scale,
+                               "bias_scale": candidate.imu.bias_scale, "c2": c2})  # fmt: skip
+                say(f"INS: noise_scale {candidate.imu.noise_scale:.3g}, bias_scale "
+                    f"{candidate.imu.bias_scale:.3g}: c^2 {c2:.3g}")  # fmt: skip
+
+        def distance(key, cache=cache):
+            c2 = cache[key][0]
+            return abs(math.log(c2)) if c2 > 0 else math.inf
+
+        for k in imu_grid:
+            trial(k, k)
+        best = min(cache, key=distance)
+        for kb in imu_grid:
+            trial(best[0], kb)
+        best = min(cache, key=distance)
+        c2_after, config, solution = cache[best]
+        if best == current:
+            break
+        config, solution = r_loop(config, solution, f"R (after IMU search {round_ + 1})")
+        c2_after = _same_samples_c2(solution.innovations, judged)
 
     tuned = config.model_copy(update={"name": f"{base.name or 'filter'}-tuned"})
     return TuneResult(
