@@ -13,9 +13,11 @@ dof, median(NIS) / chi2.median(dof)), so that a multipath outlier or a false loc
 by one rank, not by its size. Two kinds of noise are told apart by where they dominate S:
 
 - the sensor's own noise R dominates S on fast streams (DVL, depth, ADCP, model velocity)
-  and on position fixes taken while the INS is well aided: those set the stream's
-  ``sigma_scale`` (sigma_scale *= sqrt(c^2), iterated with a fresh forward pass until every
-  c^2 is within ``tolerance`` of 1 or ``max_iterations`` passes);
+  while the DVL has bottom lock and on position fixes taken while the INS is well aided:
+  those set the stream's ``sigma_scale`` (sigma_scale *= sqrt(c^2), iterated with a fresh
+  forward pass until every c^2 is within ``tolerance`` of 1 or ``max_iterations``
+  passes); a stream leaves the mission's figure only once its c^2 is outside the
+  SIGNIFICANCE band of a consistent median (``median_band``);
 - the INS's noise H P H^T dominates on position fixes taken across a DVL gap (or when the
   filter's own position variance exceeds the fix's) and on the DVL samples that end a
   gap: those choose ``[imu] noise_scale`` and ``bias_scale`` from a small grid, the pair
@@ -416,8 +418,10 @@ def tune(
     from its R-dominated samples; (2) the IMU's noise_scale and bias_scale are chosen on
     the INS-dominated samples (``dominance``): first one common factor from
     ``imu_grid``, then the bias factor alone at that noise factor, the candidate whose
-    pooled c^2 is nearest 1; (1,1) is kept while its c^2 lies inside the band of a
-    consistent median (``median_band``); (3) when the IMU scales changed, the R loop again.
+    pooled c^2 is nearest 1; the scales are kept while that c^2 lies inside the band of a
+    consistent median (``median_band``); (3) when the IMU scales changed, the R loop
+    again, and the IMU search once more if the INS is still outside its band
+    (``IMU_ROUNDS``).
 
     Parameters
     ----------
@@ -527,7 +531,7 @@ def tune(
         cache = {current: (c2_after, config, solution)}
 
         def trial(kn: float, kb: float, cache=cache, config=config):
-            if (kn, kb) not in cache:
+            if (kn, kb) not in cache and min(base_imu[0] * kn, base_imu[1] * kb) >= floor:
                 candidate = _with_scales(config, {}, (base_imu[0] * kn, base_imu[1] * kb))
                 sol = run(candidate)
                 c2 = _same_samples_c2(sol.innovations, judged)
