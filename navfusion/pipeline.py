@@ -12,10 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.stats import chi2
 from threadpoolctl import threadpool_limits
 
 from navfusion.aiding import CurrentFixAid, build_aids, derived_sources
 from navfusion.deadreckoning import is_dvl_ahrs, process_dvl_ahrs
+from navfusion.earth import radii_of_curvature
 from navfusion.errors import MissionError
 from navfusion.filter.config import FilterConfig, load_filter
 from navfusion.filter.forward import ForwardPass, Schedule
@@ -181,7 +183,9 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
     output = schedule.output | (fwd.updated if rate_hz is None else False)
     out_epochs = np.flatnonzero(output)
     rows = schedule.epoch_index[out_epochs]
-    if smooth:
+    forward_ned = None
+    if smooth:  # the forward pass's positions and variances, for _consistency
+        forward_ned = (fwd.X_e[out_epochs, :3].copy(), fwd.variances[out_epochs].copy())
         dxs, var_s = rts_segments(
             schedule.restarts, fwd.X_e, fwd.means, t, schedule.epoch_index, fwd.store,
             fwd.corrections, model.q, fwd.q_scale_e, model.augmented, model.tau, threads,
@@ -233,6 +237,7 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
         "streams": {name: acc.as_dict() for name, acc in accounts.items()},
         "events": {"reacquisitions": reacquisitions, "discontinuities": discontinuities},
         "adaptation": _adaptation(innovations, fwd.q_scale_e),
+        "consistency": _consistency(innovations, forward_ned, x_out, var_out, t[rows]),
         "states": layout.names,
         "epochs": {"covariance": len(schedule.epoch_index), "output": len(out_epochs)},
         "accuracy": accuracy_report(mission, table),
@@ -256,6 +261,59 @@ def _adaptation(inn: pd.DataFrame, q_scale_e: np.ndarray) -> dict:
     imu = np.sqrt(q_scale_e)
     out["imu"] = {"noise_factor_median": round(float(np.median(imu)), 3),
                   "noise_factor_max": round(float(imu.max()), 3)}  # fmt: skip
+    return out
+
+
+NIS_WINDOW = 50  # gated samples per window of the windowed NIS check
+NIS_WINDOW_PROBABILITY = 0.999  # the two-sided band each window's mean is held to
+DISAGREEMENT_SIGMAS = 4.0  # forward - smoothed beyond this many sigmas is inconsistent
+DISAGREEMENT_FLOOR_M = 0.05  # ... and beyond this (the two passes' rounding and interpolation)
+
+
+def _consistency(inn, forward, x_out, var_out, t_out) -> dict:
+    """The filter's own consistency, judged on its innovations and its two passes.
+
+    Windowed NIS: each stream's gated samples in windows of NIS_WINDOW; a window whose
+    mean NIS lies outside the two-sided NIS_WINDOW_PROBABILITY band of a chi-square mean
+    (chi2(N dof)/N) says the filter's S was wrong there (Bar-Shalom et al. 2001,
+    section 5.4). Forward vs smoothed: the smoothed estimate refines the forward one, so
+    their difference has covariance P_f - P_s (Rauch, Tung & Striebel 1965); a horizontal
+    difference beyond DISAGREEMENT_SIGMAS of sqrt(P_f - P_s) (and DISAGREEMENT_FLOOR_M)
+    means the data contradict the model between them (a clock jump, fixes jumping back, a
+    wrong model), and the smoothed sigma there is not to be trusted.
+    """
+    out: dict = {"nis_windows": {}}
+    for stream, rows in inn.groupby("stream"):
+        nis, dof = rows["nis"].to_numpy(), rows["dof"].to_numpy()
+        n = len(nis) // NIS_WINDOW
+        if n == 0:
+            continue
+        k = n * NIS_WINDOW
+        mean = (nis[:k] / dof[:k]).reshape(n, NIS_WINDOW).mean(axis=1)
+        d = int(np.median(dof))
+        lo, hi = chi2.ppf([(1 - NIS_WINDOW_PROBABILITY) / 2, (1 + NIS_WINDOW_PROBABILITY) / 2],
+                          NIS_WINDOW * d) / (NIS_WINDOW * d)  # fmt: skip
+        out["nis_windows"][stream] = {
+            "windows": int(n),
+            "above_band": int((mean > hi).sum()),
+            "below_band": int((mean < lo).sum()),
+        }
+    if forward is not None:
+        x_f, var_f = forward
+        r_n, r_e = radii_of_curvature(x_out[:, 0])
+        d_n = (x_out[:, 0] - x_f[:, 0]) * (r_n + x_out[:, 2])
+        d_e = (x_out[:, 1] - x_f[:, 1]) * (r_e + x_out[:, 2]) * np.cos(x_out[:, 0])
+        allowed = [DISAGREEMENT_SIGMAS * np.sqrt(np.maximum(var_f[:, i] - var_out[:, i], 0.0))
+                   + DISAGREEMENT_FLOOR_M for i in (0, 1)]  # fmt: skip
+        bad = (np.abs(d_n) > allowed[0]) | (np.abs(d_e) > allowed[1])
+        gap = np.hypot(d_n, d_e)
+        worst = int(np.argmax(gap)) if len(gap) else 0
+        out["forward_vs_smoothed"] = {
+            "epochs": int(len(gap)),
+            "outside_fraction": round(float(bad.mean()) if len(gap) else 0.0, 4),
+            "max_disagreement_m": round(float(gap[worst]) if len(gap) else 0.0, 3),
+            "at_t": float(t_out[worst]) if len(gap) else None,
+        }
     return out
 
 

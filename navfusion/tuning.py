@@ -396,6 +396,16 @@ def _with_scales(config: FilterConfig, scales: dict[str, float], imu=None) -> Fi
     return config
 
 
+def _fixed(config: FilterConfig) -> FilterConfig:
+    """The configuration with the online noise scales switched off (every gate's and the
+    IMU's ``adapt_step`` 0): tuning judges the stated figures themselves, which the online
+    scales would otherwise have already pulled towards the data during the pass."""
+    for name in config.aiding.enabled:
+        gate = getattr(config.aiding, name).gate.model_copy(update={"adapt_step": 0.0})
+        config = config.with_aid(name, gate=gate)
+    return config.model_copy(update={"imu": config.imu.model_copy(update={"adapt_step": 0.0})})
+
+
 def _r_samples(inn: pd.DataFrame, label: pd.Series, stream: str) -> pd.DataFrame:
     """The stream's samples whose S is dominated by its own R."""
     return inn[(inn["stream"] == stream) & (label == "R")]
@@ -466,7 +476,7 @@ def tune(
     def run(config: FilterConfig):
         nonlocal passes
         passes += 1
-        return process(mission, filter=config, smooth=False)
+        return process(mission, filter=_fixed(config), smooth=False)
 
     first = run(base)
     if first.innovations is None or not len(first.innovations):

@@ -179,3 +179,21 @@ def test_a_launch_heading_90_deg_off_is_found_from_the_data(locked_mission):
     # the declared heading, when right, is kept without a search
     right = process(locked_mission, filter="ins-dvl-usbl")
     assert "heading_search" not in right.metrics["initialization"]
+
+
+def test_fixes_that_jump_back_are_flagged_by_the_forward_smoothed_check(locked_mission):
+    """A log tiled from two passes (the fixes jump 40 m at the seam): the forward pass
+    follows the jump, the smoother blends across it, and their disagreement, beyond
+    what sqrt(P_f - P_s) allows, is reported; a clean log shows none."""
+    clean = process(locked_mission, filter="ins-dvl-usbl", smooth=True, rate_hz=1.0)
+    check = clean.metrics["consistency"]["forward_vs_smoothed"]
+    assert check["outside_fraction"] < 0.01 and check["max_disagreement_m"] < 5.0
+    usbl = locked_mission.get("usbl").copy()
+    seam = usbl["t"] > usbl["t"].median()
+    usbl.loc[seam, "lat"] += np.degrees(40.0 / 6.3674e6)
+    tiled = Mission(locked_mission.settings, {**locked_mission.streams, "usbl": usbl}, None)
+    sol = process(tiled, filter="ins-dvl-usbl", smooth=True, rate_hz=1.0)
+    check = sol.metrics["consistency"]["forward_vs_smoothed"]
+    assert check["outside_fraction"] > 0.1 and check["max_disagreement_m"] > 20.0
+    windows = sol.metrics["consistency"]["nis_windows"]
+    assert set(windows) >= {"dvl", "depth"} and windows["depth"]["above_band"] == 0

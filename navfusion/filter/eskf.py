@@ -622,7 +622,8 @@ def log_downdate(e: int, S: np.ndarray, HP: np.ndarray, store) -> None:
 @njit(cache=True)
 def store_epoch(e: int, P: np.ndarray, nominal: np.ndarray, variances: np.ndarray,
                 nominal_store: np.ndarray, store) -> None:  # fmt: skip
-    """Keep diag(P) (unless ``variances`` has no rows: the smoother gives the variances),
+    """Keep diag(P) (its first ``variances.shape[1]`` entries: the position's alone when
+    smoothing, for the forward-smoothed check; none when ``variances`` has no rows),
     the nominal augmented states and, at a smoother epoch, what gives P.
 
     ``store`` is the smoother's covariance log (navfusion.filter.forward.SmootherStore):
@@ -635,7 +636,7 @@ def store_epoch(e: int, P: np.ndarray, nominal: np.ndarray, variances: np.ndarra
     for i in range(n):
         nominal_store[e, i] = nominal[i]
     if variances.shape[0]:
-        for i in range(n):
+        for i in range(variances.shape[1]):
             variances[e, i] = P[i, i]
     slot, P_store, p_row = store[SLOT], store[P_STORE], store[P_ROW]
     u_end, checkpoint_at, cursor = store[U_END], store[CHECKPOINT_AT], store[CURSOR]

@@ -246,7 +246,9 @@ class ForwardPass:
         self.nominal = np.zeros(n)
         self.P = np.diag(np.r_[init.sigma, model.sigma0[9:]] ** 2)
         self.omega_e[0] = gyro[init.k0]  # the biases start at zero
-        self.variances = np.empty((0 if store_covariance else E, n))  # smoothed ones replace them
+        # the smoothed variances replace these when smoothing, but for the position's,
+        # which the forward-smoothed consistency check reads (pipeline._consistency)
+        self.variances = np.empty((E, 3 if store_covariance else n))
         self.nominal_store = np.empty((E, n))
         # the smoother's covariances, only at its epochs: slot[e] is epoch e's row or -1
         self.kept = schedule.smoother_epochs() if store_covariance else np.empty(0, np.int64)
