@@ -187,8 +187,22 @@ class GnssSpec(SensorSpec):
     max_depth_m: float = Field(ge=0)  # the antenna is clear of the water above this depth
 
 
-Spec = ImuSpec | DvlSpec | UsblSpec | DepthSpec | GnssSpec
+class CompassSpec(SensorSpec):
+    """Magnetic compass or AHRS heading: white noise plus a first-order Gauss-Markov
+    deviation (the vehicle's own magnetism and a mis-calibration, changing over
+    minutes), and the tilt it reports."""
+
+    kind: Literal["compass"]
+    heading_noise_deg: float = Field(ge=0)
+    heading_bias_sigma_deg: float = Field(ge=0)  # steady-state one-sigma of the deviation
+    heading_bias_tau_s: float = Field(gt=0)
+    tilt_noise_deg: float = Field(ge=0)
+    rate_hz: float = Field(gt=0)
+
+
+Spec = ImuSpec | DvlSpec | UsblSpec | DepthSpec | GnssSpec | CompassSpec
 SPEC_KINDS: dict[str, type[SensorSpec]] = {
+    "compass": CompassSpec,
     "imu": ImuSpec,
     "dvl": DvlSpec,
     "usbl": UsblSpec,

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from navfusion.aiding.adcp import AdcpAid
+from navfusion.aiding.attitude import HeadingAid
 from navfusion.aiding.base import Aid
 from navfusion.aiding.current_fix import CurrentFixAid
 from navfusion.aiding.depth import DepthAid
@@ -257,7 +258,14 @@ def _current_fix(method):
     return build
 
 
-BUILDERS = {"dvl": _dvl, "depth": _depth, "usbl": _usbl, "gnss": _gnss, "adcp": _adcp}
+def _attitude(df, mission, config, layout):
+    h = mission.settings.heading
+    sigma = h.sigma * config.aiding.attitude.sigma_scale
+    return HeadingAid(df["t"], df["yaw"], h.declination, h.offset, sigma, layout)
+
+
+BUILDERS = {"dvl": _dvl, "depth": _depth, "usbl": _usbl, "gnss": _gnss, "adcp": _adcp,
+            "attitude": _attitude}  # fmt: skip
 # aids derived from several streams by a model; each reports as its own stream
 DERIVED = {
     "model_velocity": (_model_velocity, ("control", "navlog")),
@@ -287,6 +295,7 @@ def derived_sources(aids) -> set[str]:
 
 
 __all__ = [
-    "AdcpAid", "Aid", "CurrentFixAid", "DepthAid", "DvlAid", "GnssAid", "ModelVelocityAid",
-    "UsblAid", "build_aids", "derived_sources", "motion_response_current", "vehicle_params",
+    "AdcpAid", "Aid", "CurrentFixAid", "DepthAid", "DvlAid", "GnssAid", "HeadingAid",
+    "ModelVelocityAid", "UsblAid", "build_aids", "derived_sources", "motion_response_current",
+    "vehicle_params",
 ]  # fmt: skip

@@ -21,7 +21,7 @@ from navfusion.filter.states import StateLayout
 ITEM_WIDTH = 4
 PARAMS_WIDTH = 6
 # the models of navfusion.aiding.kernels
-DVL, DEPTH, POSITION, ADCP, MODEL_VELOCITY, CURRENT_FIX = range(6)
+DVL, DEPTH, POSITION, ADCP, MODEL_VELOCITY, CURRENT_FIX, HEADING = range(7)
 # what a model returns for a row it cannot use
 OK, OUT_OF_RANGE, SUBMERGED = 0, 1, 2
 REASONS = {OUT_OF_RANGE: "out_of_range", SUBMERGED: "submerged"}

@@ -12,10 +12,12 @@ import numpy as np
 from numba import njit
 
 from navfusion.aiding.adcp import _water_track
+from navfusion.aiding.attitude import heading_model
 from navfusion.aiding.base import (
     ADCP,
     DEPTH,
     DVL,
+    HEADING,
     MODEL_VELOCITY,
     OK,
     OUT_OF_RANGE,
@@ -86,6 +88,10 @@ def measure(kind, start, count, items, params, layout_idx, augmented, top, thick
             predicted += nominal[layout_idx[4]]
             H[0, layout_idx[4]] = 1.0
         return _done(np.array([items[start, 0] - predicted]), H, np.eye(1) * params[0])
+    if kind == HEADING:
+        b = layout_idx[5]
+        nu, H = heading_model(items[start, 0], x_nav, n, b, nominal[b] if b >= 0 else 0.0)
+        return _done(nu, H, np.eye(1) * params[0])
     if kind == POSITION:
         if params[1] - x_nav[2] > params[0]:
             return _refused(SUBMERGED, n)

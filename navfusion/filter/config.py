@@ -144,6 +144,7 @@ class AidingConfig(_Strict):
     model_velocity: ModelVelocityConfig | None = None
     wvam: CurrentFixConfig | None = None
     observer: CurrentFixConfig | None = None
+    attitude: AidConfig | None = None
 
     @property
     def enabled(self) -> list[str]:
@@ -258,9 +259,19 @@ class ModelBias(GaussMarkov):
     correlation_time: Positive = 3.0
 
 
+class HeadingBias(_Strict):
+    """The attitude stream's heading error that wanders [deg], a random walk: a compass's
+    deviation changes with the vehicle's heading, its motors and its payload, over
+    minutes. ``sigma`` is its prior one-sigma, ``random_walk`` [deg/sqrt(h)] its walk."""
+
+    sigma: Positive = 3.0
+    random_walk: Positive = 13.0  # a 2.7 deg deviation of 300 s: 2 sigma^2 / tau
+
+
 class StatesConfig(_Strict):
     """Augmented states: DVL scale factor (dimensionless), misalignment (deg), current (m/s),
-    depth offset (m), DVL offset (m/s), model error (m/s), current profile (m/s)."""
+    depth offset (m), DVL offset (m/s), model error (m/s), heading error (deg), current
+    profile (m/s)."""
 
     dvl_scale: RandomConstant | None = None
     dvl_misalignment: RandomConstant | None = None
@@ -268,6 +279,7 @@ class StatesConfig(_Strict):
     depth_bias: DepthBias | None = None
     dvl_bias: DvlBias | None = None
     model_bias: ModelBias | None = None
+    heading_bias: HeadingBias | None = None
     current_profile: CurrentProfile | None = None
 
 
@@ -327,6 +339,7 @@ class FilterConfig(_Strict):
             n_layers=s.current_profile.n_layers if s.current_profile else 0,
             dvl_bias=s.dvl_bias is not None,
             model_bias=s.model_bias is not None,
+            heading_bias=s.heading_bias is not None,
         )
 
 

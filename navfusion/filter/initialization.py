@@ -147,11 +147,10 @@ def from_streams(
         df = mission.get(name)
         i = _nearest_valid(df, ("yaw",), t0)
         if i is not None:
-            yaw, sigma_yaw, heading_source = (
-                np.radians(df["yaw"].iloc[i]),
-                np.radians(cfg.sigma_yaw),
-                name,
-            )
+            yaw = float(df["yaw"].iloc[i])
+            if name == "attitude":  # a compass: [heading] declination and offset apply
+                yaw += mission.settings.heading.declination + mission.settings.heading.offset
+            yaw, sigma_yaw, heading_source = np.radians(yaw), np.radians(cfg.sigma_yaw), name
             break
 
     C_bn = euler_to_dcm(roll, pitch, yaw)

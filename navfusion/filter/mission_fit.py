@@ -45,7 +45,14 @@ def _adcp_reach(mission, config: FilterConfig) -> tuple[float, float]:
 
 def fit_to_mission(config: FilterConfig, mission) -> FilterConfig:
     """``config`` with its current profile cut to the layers the mission can touch
-    (unchanged without a profile or without a logged vehicle depth)."""
+    (unchanged without a profile or without a logged vehicle depth), and without the
+    heading-bias state when the mission has no attitude stream for it to bias (it would
+    be observed by nothing)."""
+    if config.states.heading_bias is not None and (
+        config.aiding.attitude is None or mission.get("attitude") is None
+    ):
+        states = config.states.model_copy(update={"heading_bias": None})
+        config = config.model_copy(update={"states": states})
     profile = config.states.current_profile
     depths = _vehicle_depths(mission) if profile is not None else None
     if depths is None:

@@ -119,6 +119,10 @@ class ProcessModel:
             m = slice(layout.model_bias, layout.model_bias + 3)
             q[m] = 2.0 * model_bias.sigma**2 / tau_m
             sigma0[m] = model_bias.sigma
+        if layout.heading_bias != ABSENT:
+            h = states.heading_bias
+            q[layout.heading_bias] = np.radians(h.random_walk) ** 2 / 3600.0  # per sqrt(h)
+            sigma0[layout.heading_bias] = np.radians(h.sigma)
         if layout.current_profile != ABSENT:
             layers = layout.profile
             if prof.correlation_time:  # Gauss-Markov with steady-state sigma

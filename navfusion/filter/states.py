@@ -23,6 +23,8 @@ depth_bias 1      pressure-depth offset [m], random constant
 dvl_bias   3      DVL velocity offset in body axes [m/s], random constant
 model_bias 3      error of the model-aided velocity in body axes [m/s], first-order
                   Gauss-Markov: the model's error is correlated over seconds
+heading_b  1      slowly wandering error of the attitude stream's heading [rad] (a
+                  compass's deviation with the vehicle's own magnetism), random walk
 profile    2 L    current-profile layers: north, east water current [m/s] of L depth
                   layers (random walks or Gauss-Markov), the depth profile the ADCP
                   water track maps
@@ -62,6 +64,7 @@ class StateLayout:
     depth_bias: int = ABSENT
     dvl_bias: int = ABSENT
     model_bias: int = ABSENT
+    heading_bias: int = ABSENT
     current_profile: int = ABSENT
     n_layers: int = 0
 
@@ -75,6 +78,7 @@ class StateLayout:
         n_layers: int = 0,
         dvl_bias: bool = False,
         model_bias: bool = False,
+        heading_bias: bool = False,
     ) -> StateLayout:
         """Base states followed by the declared augmented states, in the documented order.
 
@@ -90,6 +94,7 @@ class StateLayout:
             ("depth_bias", 1, depth_bias),
             ("dvl_bias", 3, dvl_bias),
             ("model_bias", 3, model_bias),
+            ("heading_bias", 1, heading_bias),
             ("current_profile", 2 * n_layers, n_layers > 0),
         ):
             if wanted:
@@ -107,10 +112,10 @@ class StateLayout:
 
     @property
     def measurement_indices(self) -> np.ndarray:
-        """(n, dvl_scale, dvl_misalignment, dvl_bias, depth_bias): what the compiled
-        measurement models read (navfusion.aiding.kernels)."""
+        """(n, dvl_scale, dvl_misalignment, dvl_bias, depth_bias, heading_bias): what the
+        compiled measurement models read (navfusion.aiding.kernels)."""
         return np.array([self.n, self.dvl_scale, self.dvl_misalignment, self.dvl_bias,
-                         self.depth_bias], np.int64)  # fmt: skip
+                         self.depth_bias, self.heading_bias], np.int64)  # fmt: skip
 
     @property
     def profile(self) -> slice:
@@ -140,6 +145,8 @@ class StateLayout:
             names += [f"dvl_bias_{a}" for a in "xyz"]
         if self.model_bias != ABSENT:
             names += [f"model_bias_{a}" for a in "xyz"]
+        if self.heading_bias != ABSENT:
+            names.append("heading_bias")
         for j in range(self.n_layers):
             names += [f"layer{j}_n", f"layer{j}_e"]
         return names

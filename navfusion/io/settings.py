@@ -137,6 +137,20 @@ class DepthSettings(_Table):
     offset_sigma: Positive | None = None
 
 
+class HeadingSettings(_Table):
+    """The attitude stream's heading reference (extension to the v1 contract), in degrees.
+
+    A compass reads magnetic heading: true = logged + ``declination`` (east positive,
+    from a geomagnetic model for the site and date) + ``offset`` (the sensor's mounting
+    yaw, or what ``navfusion calibrate`` found). ``sigma`` is the one-sigma white error of
+    each reading; a slowly wandering error is the filter's heading-bias state.
+    """
+
+    declination: Annotated[float, Field(strict=True, ge=-180, le=180)] = 0.0
+    offset: Annotated[float, Field(strict=True, ge=-180, le=180)] = 0.0
+    sigma: Positive = 1.0
+
+
 class GnssSettings(_Table):
     """One-sigma horizontal GNSS error [m] (extension to the v1 contract), used when a fix
     carries no sigma_h; without it the GNSS catalogue's figure (sensors/gnss.toml)."""
@@ -174,6 +188,7 @@ class MissionSettings(_Table):
     usbl: UsblSettings = Field(default_factory=UsblSettings)
     depth: DepthSettings = Field(default_factory=DepthSettings)
     gnss: GnssSettings = Field(default_factory=GnssSettings)
+    heading: HeadingSettings = Field(default_factory=HeadingSettings)
     initial: InitialSettings | None = None
     scenario: dict[str, Any] | None = None
 

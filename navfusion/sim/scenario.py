@@ -81,6 +81,7 @@ class SensorsSpec(_Table):
     depth: str | None = "depth"
     usbl: str | None = None
     gnss: str | None = "gnss"
+    attitude: str | None = None  # a compass/AHRS entry (sensors/compass.toml)
     control: bool = True
     navlog: bool = True
 
@@ -93,6 +94,7 @@ class RatesSpec(_Table):
     adcp: float | None = Field(default=None, gt=0)
     depth: float | None = Field(default=None, gt=0)
     gnss: float | None = Field(default=None, gt=0)
+    attitude: float | None = Field(default=None, gt=0)
     usbl_interval_s: float | None = Field(default=None, gt=0)
     control: float = Field(default=10.0, gt=0)
     navlog: float = Field(default=0.87, gt=0)
@@ -337,6 +339,10 @@ def simulate(
             spec.usbl.outlier_probability,
             spec.usbl.transceiver,
         )
+    if s.attitude:
+        streams["attitude"] = sensors.compass_samples(
+            traj, load_sensor(s.attitude), rng, spec.rates.attitude
+        )
     if s.gnss:
         gnss = sensors.gnss_fixes(traj, load_sensor(s.gnss), rng, spec.rates.gnss)
         if len(gnss):
@@ -430,6 +436,9 @@ def _mission_settings(spec, traj, imu_spec, grade, seed, windows, rng) -> Missio
     if spec.sensors.usbl:
         usbl = load_sensor(spec.sensors.usbl)
         table["usbl"] = {"sigma_h": float(usbl.sigma_h(np.array([1000.0]))[0])}
+    if spec.sensors.attitude:
+        compass = load_sensor(spec.sensors.attitude)
+        table["heading"] = {"sigma": compass.heading_noise_deg}  # the wander is a state's
     if spec.sensors.depth:
         depth = load_sensor(spec.sensors.depth)
         # the white noise of each reading and the offset they share, as the sensor has them

@@ -328,6 +328,30 @@ def depth_samples(
     return pd.DataFrame({"t": traj.t[idx], "depth": depth})
 
 
+def compass_samples(
+    traj: Trajectory, spec, rng: np.random.Generator, rate_hz: float | None = None
+) -> pd.DataFrame:
+    """The attitude stream of a compass/AHRS [deg]: truth + white noise, the heading also
+    + a first-order Gauss-Markov deviation of steady-state sigma
+    ``heading_bias_sigma_deg`` and correlation time ``heading_bias_tau_s`` (exact
+    discretization b+ = b exp(-dt/tau) + w, var(w) = sigma^2 (1 - exp(-2 dt/tau)))."""
+    idx = sample_indices(traj.t, spec.rate_hz if rate_hz is None else rate_hz)
+    t = traj.t[idx]
+    phi = np.exp(-np.diff(t, prepend=t[0]) / spec.heading_bias_tau_s)
+    drive = rng.normal(0.0, 1.0, len(t)) * spec.heading_bias_sigma_deg * np.sqrt(1 - phi**2)
+    bias = np.empty(len(t))
+    b = rng.normal(0.0, spec.heading_bias_sigma_deg)
+    for i in range(len(t)):  # a first-order recursion over seconds-spaced samples
+        b = b * phi[i] + drive[i] if i else b
+        bias[i] = b
+    roll, pitch, yaw = np.degrees(_euler(traj.q_nb[idx])).T
+    noise = rng.normal(0.0, 1.0, (len(t), 3)) * [spec.tilt_noise_deg, spec.tilt_noise_deg,
+                                                 spec.heading_noise_deg]  # fmt: skip
+    yaw = (yaw + bias + noise[:, 2] + 180.0) % 360.0 - 180.0
+    return pd.DataFrame({"t": t, "roll": roll + noise[:, 0], "pitch": pitch + noise[:, 1],
+                         "yaw": yaw})  # fmt: skip
+
+
 def gnss_fixes(
     traj: Trajectory, spec: GnssSpec, rng: np.random.Generator, rate_hz: float | None = None
 ) -> pd.DataFrame:
