@@ -174,6 +174,29 @@ def _write_import(imported, out: Path) -> None:
     console.print(f"-> {out}")
 
 
+TimeOffsetOption = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--time-offset", help="STREAM=SECONDS added to that stream's t (repeat for more)."
+    ),
+]
+
+
+def _time_offsets(items):
+    from navfusion.importers import parse_time_offsets
+
+    return parse_time_offsets(items)
+
+
+def _sound_speed(text: str):
+    if text in ("auto", "file"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise MissionError("--sound-speed", f"expected auto, file or m/s, got {text!r}") from None
+
+
 def _triple(text: str | None, option: str):
     if text is None:
         return None
@@ -195,12 +218,14 @@ def import_pd0(
     mounting: Annotated[
         str | None, typer.Option(help="R,P,Y [deg] of the DVL axes in the body.")
     ] = None,
-    facing: Annotated[str, typer.Option(help="auto, down or up.")] = "auto",
+    facing: Annotated[str, typer.Option(help="auto (from the data), down or up.")] = "auto",
     sound_speed: Annotated[
-        float | None, typer.Option(help="Speed of sound [m/s] to rescale to.")
-    ] = None,
+        str, typer.Option(help="auto, file, or the speed of sound in m/s to rescale to.")
+    ] = "auto",
+    time_offset: TimeOffsetOption = None,
 ) -> None:
-    """DVL bottom track, ADCP profile and attitude from a PD0 file."""
+    """DVL bottom track, ADCP profiles, attitude, depth and in-file GNSS/navigation from a
+    PD0 file."""
     from navfusion.importers import import_pd0 as run_import
     from navfusion.importers import parse_datum
 
@@ -210,7 +235,8 @@ def import_pd0(
         _triple(mounting, "--mounting"),
         settings=_existing_settings(out),
         facing=facing,
-        sound_speed=sound_speed,
+        sound_speed=_sound_speed(sound_speed),
+        time_offsets=_time_offsets(time_offset),
     )
     _write_import(imported, out)
 

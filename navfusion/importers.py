@@ -21,7 +21,7 @@ from navfusion.errors import MissionError
 from navfusion.io.csv_import import CsvMapping, load_mapping, read_mapped_csv
 from navfusion.io.mission import SETTINGS_FILE, Mission, load_mission, save_mission
 from navfusion.io.nmea import read_nmea
-from navfusion.io.pd0 import pd0_streams, read_pd0
+from navfusion.io.pd0 import pd0_import, read_pd0
 from navfusion.io.settings import MissionSettings, settings_to_toml_dict, validate_settings
 from navfusion.io.streams import STREAMS
 
@@ -122,6 +122,62 @@ def _finish(
     return Imported(Mission(settings, kept), report)
 
 
+def parse_time_offsets(items: Sequence[str] | None) -> dict[str, float]:
+    """'STREAM=SECONDS' items (the --time-offset option) -> {stream: seconds}."""
+    out: dict[str, float] = {}
+    for item in items or ():
+        name, _, value = item.partition("=")
+        name = name.strip()
+        try:
+            seconds = float(value)
+        except ValueError:
+            seconds = float("nan")
+        if name not in STREAMS or not np.isfinite(seconds):
+            raise MissionError(
+                "--time-offset",
+                f"expected STREAM=SECONDS with a stream of the contract, got {item!r}",
+            )
+        out[name] = seconds
+    return out
+
+
+def shift_streams(
+    streams: dict[str, pd.DataFrame], offsets: dict[str, float], report: ImportReport
+) -> dict[str, pd.DataFrame]:
+    """Add ``offsets[name]`` seconds to the ``t`` of each named stream (noted in the report);
+    naming a stream the import does not have is an error."""
+    missing = sorted(set(offsets) - set(streams))
+    if missing:
+        raise MissionError(
+            "--time-offset",
+            f"stream(s) {', '.join(missing)} not in this import (it has "
+            f"{', '.join(sorted(streams))})",
+        )
+    out = dict(streams)
+    for name, seconds in offsets.items():
+        out[name] = streams[name].assign(t=streams[name]["t"] + seconds)
+        report.notes.append(f"time offset {seconds:+.3f} s added to {name}")
+    return out
+
+
+def _clock_check(streams: dict[str, pd.DataFrame], report: ImportReport) -> None:
+    """Estimated offset between the dvl and gnss clocks (``calibration.estimate_clock_offset``),
+    in the report."""
+    from navfusion.calibration import estimate_clock_offset
+
+    if "dvl" not in streams or "gnss" not in streams:
+        return
+    try:
+        est = estimate_clock_offset(streams["dvl"], streams["gnss"])
+    except ValueError as exc:
+        report.notes.append(f"clock check dvl vs gnss: not estimated ({exc})")
+        return
+    report.notes.append(
+        f"clock check: gnss - dvl = {est.offset:+.2f} s (speed cross-correlation "
+        f"{est.correlation:.2f} over {est.samples} s; --time-offset dvl=SECONDS moves the dvl)"
+    )
+
+
 def import_pd0(
     path: str | Path,
     datum: Sequence[float] | None = None,
@@ -129,30 +185,39 @@ def import_pd0(
     *,
     settings: MissionSettings | None = None,
     facing: str = "auto",
-    sound_speed: float | None = None,
+    sound_speed: float | str | None = "auto",
     strict: bool = False,
+    time_offsets: dict[str, float] | None = None,
 ) -> Imported:
-    """A Teledyne RDI PD0 file -> dvl, adcp and attitude streams (``pd0.pd0_streams``).
+    """A Teledyne RDI PD0 file -> dvl, adcp, attitude, depth, gnss and navlog streams
+    (``pd0.pd0_import``), with what was decided from the data in the report's notes.
 
-    ``t`` is the ensemble time in Unix seconds. A PD0 file holds no position, so ``datum``
-    (lat, lon in degrees) is needed unless ``settings`` (an existing mission.toml) has one.
+    ``t`` is the ensemble time in Unix seconds on the instrument's clock. A PD0 file with
+    no position (no GNSS or navigation block) needs ``datum`` (lat, lon in degrees) unless
+    ``settings`` (an existing mission.toml) has one; with positions the first is the datum.
     ``mounting`` (roll, pitch, yaw of the DVL axes in the body [deg]) defaults to the
     settings' ``[dvl] mounting``, else zero. It is applied here, so the mission written has
     its streams in body axes (the contract) and ``[dvl] mounting`` zero.
-    ``facing`` ('auto', 'down', 'up') overrides the file's up/down bit, ``sound_speed``
-    [m/s] the speed of sound the instrument assumed, ``strict`` refuses any bad ensemble.
+    ``facing`` ('auto', 'down', 'up') overrides the facing decided from the data,
+    ``sound_speed`` ('auto', 'file' or m/s) the speed of sound, ``strict`` refuses any bad
+    ensemble, ``time_offsets`` ({stream: s}) is added to those streams' ``t``.
     """
     path = Path(path)
     if mounting is None:
         mounting = settings.dvl.mounting if settings is not None else (0.0, 0.0, 0.0)
     mounting = tuple(float(x) for x in mounting)
     pd0 = read_pd0(path, strict=strict)
-    streams, refused = pd0_streams(pd0, mounting, facing=facing, sound_speed=sound_speed)
+    result = pd0_import(pd0, mounting, facing=facing, sound_speed=sound_speed)
     report = ImportReport(str(path), "PD0 ensemble", len(pd0) + len(pd0.skipped))
     if pd0.skipped:
         report.refused["input"] = dict(Counter(s.kind for s in pd0.skipped))
         report.notes += [f"skipped {s}" for s in pd0.skipped[:5]]
-    report.refused.update(refused)
+    report.refused.update(result.refused)
+    report.notes += result.notes
+    if result.counts:
+        report.notes.append("counts: " + ", ".join(f"{k} {v}" for k, v in result.counts.items()))
+    streams = shift_streams(result.streams, time_offsets or {}, report)
+    _clock_check(streams, report)
     blanking = pd0.fields["blank_after_transmit"] / 100.0
     bin_size = pd0.fields["cell_size"] / 100.0
     if np.ptp(blanking) or np.ptp(bin_size):
@@ -168,7 +233,14 @@ def import_pd0(
         # The contract's dvl and adcp streams are in body axes: nothing is left to rotate.
         "dvl": {"mounting": [0.0, 0.0, 0.0]},
     }
-    mission_settings = _datum_settings(path, datum, settings, None, updates)
+    found = None
+    for name in ("gnss", "navlog"):
+        if name in streams and len(streams[name]):
+            first = streams[name].iloc[0]
+            found = (float(first["lat"]), float(first["lon"]))
+            report.notes.append(f"datum: the first {name} position, unless given")
+            break
+    mission_settings = _datum_settings(path, datum, settings, found, updates)
     return _finish(streams, mission_settings, report)
 
 

@@ -86,7 +86,8 @@ def _remus_file():
 
 
 def test_import_pd0_needs_a_datum_and_names_the_option(tmp_path):
-    args = ["import", "pd0", str(_remus_file()), "--out", str(tmp_path / "m"), "--facing", "down"]
+    glider = _remus_file().parents[1] / "slocum-glider" / "ND161646.PD0"  # no position inside
+    args = ["import", "pd0", str(glider), "--out", str(tmp_path / "m")]
     result = runner.invoke(app, args)
     assert result.exit_code == 2
     assert "--datum" in result.output

@@ -364,6 +364,17 @@ def test_beam_to_instrument_inverts_the_janus_geometry():
     assert xyze[3] == pytest.approx(0.0, abs=1e-12)
     beams[2] = np.nan
     assert np.isnan(beam_to_instrument(beams[None], np.array([30.0]), np.array([True]))).all()
+    # Three-beam solution (RDI: the lost beam from zero error velocity): for a velocity
+    # the four beams see with zero error, any three of them give it back exactly.
+    for lost in range(4):
+        three = _beam_velocities(v, 30.0)
+        three[lost] = np.nan
+        got = beam_to_instrument(three[None], np.array([30.0]), np.array([True]), True)[0]
+        np.testing.assert_allclose(got[:3], v, atol=1e-12)
+        assert got[3] == 0.0
+    two = _beam_velocities(v, 30.0)
+    two[:2] = np.nan
+    assert np.isnan(beam_to_instrument(two[None], np.array([30.0]), np.array([True]), True)).all()
 
 
 def test_instrument_to_body_with_alignment_and_mounting():
@@ -427,8 +438,6 @@ def test_heights_of_beam_hits_on_a_flat_bottom():
 
 def test_remus_streams_have_the_vehicle_speed():
     pd0 = read_pd0(data_file("remus600/adcp.adc"))
-    with pytest.raises(MissionError, match="--facing down"):
-        pd0_streams(pd0)
     streams, refused = pd0_streams(pd0, facing="down")
     dvl = streams["dvl"]
     assert len(dvl) == len(pd0) == 4132
@@ -450,7 +459,7 @@ def test_remus_streams_have_the_vehicle_speed():
 
 def test_sound_speed_rescales_velocity_and_range():
     pd0 = read_pd0(data_file("remus600/adcp_auv_3.pd0"))
-    base, _ = pd0_streams(pd0, facing="down")
+    base, _ = pd0_streams(pd0, facing="down", sound_speed="file")
     slow, _ = pd0_streams(pd0, facing="down", sound_speed=1470.0)
     ratio = 1470.0 / 1500.0
     np.testing.assert_allclose(slow["dvl"]["vx"], base["dvl"]["vx"] * ratio)
@@ -499,17 +508,19 @@ def test_body_velocities_agree_with_the_vehicle_log():
 def test_import_pd0_needs_a_datum_and_writes_a_mission(tmp_path):
     path = data_file("remus600/adcp_auv_51.pd0")
     with pytest.raises(MissionError, match=r"needs a datum: give --datum LAT,LON"):
-        import_pd0(path, facing="down")
+        import_pd0(data_file("slocum-glider/ND161646.PD0"))  # no position in the file
     imported = import_pd0(path, datum=(41.5543, -70.7050), mounting=(0.0, 0.0, 1.0), facing="down")
     settings = imported.mission.settings
     assert settings.datum.lat == pytest.approx(41.5543)
     assert settings.dvl.mounting == (0.0, 0.0, 0.0)  # applied: the streams are in body axes
     assert settings.adcp.blanking == pytest.approx(0.60)
     assert settings.adcp.bin_size == pytest.approx(0.50)
-    assert imported.report.rows == {"dvl": 51, "attitude": 51, "adcp": 408}
+    rows = {"dvl": 51, "attitude": 51, "adcp": 408, "depth": 51, "navlog": 51}
+    assert imported.report.rows == rows
     out = write_imported(imported, tmp_path / "remus")
     mission = load_mission(out)
-    assert set(mission.streams) == {"dvl", "attitude", "adcp"}
+    assert set(mission.streams) == set(rows)
+    assert set(mission.streams["depth"]["source"]) == {"pd0_transducer_depth"}
     dvl = mission.streams["dvl"]
     assert dvl["t"].is_monotonic_increasing
     # 1 deg of mounting yaw turns the velocity by 1 deg about body z
@@ -530,7 +541,7 @@ def test_import_of_the_corrupted_file_reports_the_skip(tmp_path):
     report = imported.report
     assert report.records == 3
     assert report.refused["input"] == {"checksum": 1}
-    assert report.rows == {"attitude": 2, "adcp": 30}
+    assert report.rows == {"attitude": 2, "adcp": 30, "depth": 2}
     assert any("ensemble 2 at byte 446" in line for line in report.lines())
     adcp = imported.mission.streams["adcp"]
     assert adcp["t"].nunique() == 2  # two ensembles, nothing made up for the third

@@ -24,7 +24,8 @@ each to FRD body axes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import Counter
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +42,46 @@ CORRELATION = 0x0200
 ECHO_INTENSITY = 0x0300
 PERCENT_GOOD = 0x0400
 BOTTOM_TRACK = 0x0600
+NAVIGATION = 0x2000  # VmDas / REMUS navigation block
+WINRIVER2_NMEA = 0x2022  # WinRiver II: one NMEA message (ASCII or RDI's binary form)
+WINRIVER_GGA = 0x2101  # WinRiver I: ASCII GGA
+VENDOR_BLOCKS = (NAVIGATION, WINRIVER2_NMEA, WINRIVER_GGA)
+DECODED_TYPES = (
+    FIXED_LEADER,
+    VARIABLE_LEADER,
+    VELOCITY,
+    CORRELATION,
+    ECHO_INTENSITY,
+    PERCENT_GOOD,
+    BOTTOM_TRACK,
+    *VENDOR_BLOCKS,
+)
+# Names of data types a PD0 may hold that this reader leaves undecoded (for the report).
+TYPE_NAMES = {
+    0x0010: "surface-layer leader",
+    0x0110: "surface-layer velocity",
+    0x0210: "surface-layer correlation",
+    0x0310: "surface-layer echo intensity",
+    0x0410: "surface-layer percent good",
+    0x0500: "status",
+    0x0A00: "fifth-beam velocity",
+    0x0B00: "fifth-beam correlation",
+    0x0C00: "fifth-beam echo intensity",
+    0x0D00: "fifth-beam percent good",
+    0x0F01: "fifth-beam leader",
+    0x2102: "WinRiver VTG",
+    0x2103: "WinRiver DBT",
+    0x2104: "WinRiver HDT",
+    0x3200: "transformation matrix",
+    0x4100: "range to bottom (vertical beam)",
+    0x4400: "auto-configuration",
+    0x4401: "auto-configuration for bottom track",
+    0x7000: "Sentinel V system",
+    0x7001: "Sentinel V ping setup",
+    0x7002: "Sentinel V ADC",
+    0x7003: "Sentinel V features",
+    0x7004: "Sentinel V event log",
+}
 
 INVALID_VELOCITY = -32768  # mm/s: "no data" in every velocity field of PD0
 COORDINATE_SYSTEMS = ("beam", "instrument", "ship", "earth")  # EX bits 3-4
@@ -189,6 +230,9 @@ class Pd0:
     Profiles are arrays of shape (n, n_cells_max, 4) in file units: ``velocity`` [mm/s,
     -32768 where invalid or absent], ``correlation``, ``echo_intensity``, ``percent_good``
     (0 where absent). ``offset`` is each ensemble's byte offset in the file.
+    ``data_types`` counts every data type ID found (occurrences over the ensembles);
+    ``blocks`` keeps the raw bytes of the vendor blocks (``VENDOR_BLOCKS``) as
+    (ensemble row, bytes from the ID on).
     """
 
     file: str
@@ -200,6 +244,8 @@ class Pd0:
     percent_good: np.ndarray
     has_bottom_track: np.ndarray
     skipped: tuple[SkippedEnsemble, ...]
+    data_types: dict[int, int] = field(default_factory=dict)
+    blocks: dict[int, list[tuple[int, bytes]]] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.offset)
@@ -351,6 +397,11 @@ class _Layout:
         end = self.offsets[i + 1] if i + 1 < len(self.offsets) else self.length
         return self.offsets[i], end - self.offsets[i]
 
+    def sections(self):
+        """(type ID, start, length) of every data type, repeated IDs included."""
+        ends = (*self.offsets[1:], self.length)
+        return [(t, o, e - o) for t, o, e in zip(self.ids, self.offsets, ends, strict=True)]
+
 
 def _header_problem(
     buf: np.ndarray, p: int, checksums: np.ndarray
@@ -468,9 +519,18 @@ def read_pd0(path: str | Path, strict: bool = False) -> Pd0:
         for name, dtype in _PROFILE_SECTIONS.values()
     }
     has_bottom_track = np.zeros(n, dtype=bool)
+    data_types: Counter = Counter()
+    vendor: dict[int, list[tuple[int, bytes]]] = {}
     for layout, rows_list in groups.items():
         rows = np.asarray(rows_list)
         block = buf[offsets[rows, None] + np.arange(layout.length)]
+        for type_id, start, size in layout.sections():
+            data_types[type_id] += len(rows)
+            if type_id in VENDOR_BLOCKS:
+                raw = block[:, start : start + size]
+                vendor.setdefault(type_id, []).extend(
+                    (int(r), raw[j].tobytes()) for j, r in enumerate(rows)
+                )
         for type_id, specs in _SCALAR_SECTIONS.items():
             section = layout.section(type_id)
             if section is None:
@@ -502,6 +562,8 @@ def read_pd0(path: str | Path, strict: bool = False) -> Pd0:
         percent_good=profiles["percent_good"],
         has_bottom_track=has_bottom_track,
         skipped=tuple(skipped),
+        data_types=dict(sorted(data_types.items())),
+        blocks={k: sorted(v, key=lambda item: item[0]) for k, v in vendor.items()},
     )
 
 
@@ -517,7 +579,7 @@ _UPWARD_FLIP = np.diag([-1.0, 1.0, -1.0])
 
 
 def beam_to_instrument(
-    v_beam: np.ndarray, beam_angle: np.ndarray, convex: np.ndarray
+    v_beam: np.ndarray, beam_angle: np.ndarray, convex: np.ndarray, three_beam: bool = False
 ) -> np.ndarray:
     """Four-beam Janus solution: (..., 4) beam velocities -> (..., 4) X, Y, Z, error.
 
@@ -525,8 +587,21 @@ def beam_to_instrument(
     Y = c a (b4 - b3), Z = b (b1 + b2 + b3 + b4), E = d (b1 + b2 - b3 - b4), with
     a = 1 / (2 sin theta), b = 1 / (4 cos theta), d = a / sqrt(2), c = +1 convex, -1 concave.
     ``beam_angle`` [deg] and ``convex`` broadcast against the leading axes. A missing beam
-    gives NaN: three-beam solutions are not formed.
+    gives NaN unless ``three_beam``: then a single missing beam is replaced by the value
+    that makes the error velocity zero (b1 + b2 = b3 + b4), RDI's three-beam solution
+    (same document, section 5.6), and its error velocity is zero.
     """
+    v_beam = np.array(v_beam, dtype=float)
+    if three_beam:
+        missing = np.isnan(v_beam)
+        one = missing.sum(axis=-1) == 1
+        b = np.nan_to_num(v_beam)
+        fill = np.stack(
+            [b[..., 2] + b[..., 3] - b[..., 1], b[..., 2] + b[..., 3] - b[..., 0],
+             b[..., 0] + b[..., 1] - b[..., 3], b[..., 0] + b[..., 1] - b[..., 2]],
+            axis=-1,
+        )  # fmt: skip
+        v_beam = np.where(one[..., None] & missing, fill, v_beam)
     b1, b2, b3, b4 = (v_beam[..., k] for k in range(4))
     theta = np.radians(np.asarray(beam_angle, dtype=float))
     theta = theta.reshape(theta.shape + (1,) * (b1.ndim - theta.ndim))
@@ -559,6 +634,7 @@ def to_body(
     heading_alignment: float = 0.0,
     upward: bool = False,
     attitude: np.ndarray | None = None,
+    three_beam: bool = False,
 ) -> np.ndarray:
     """Velocities (n, ..., 4) of one coordinate system -> (n, ..., 3) in FRD body axes.
 
@@ -568,9 +644,10 @@ def to_body(
     fixed to the instrument (tilts are not applied to ship coordinates). Earth axes need
     ``attitude`` (n, 3): the DVL's roll, pitch, heading [deg] (the PD0's own), giving
     v_d = C_dn^T v_n with v_n = (north, east, -up) (Groves eq. 2.22 convention).
+    ``three_beam`` forms three-beam solutions from beam coordinates (``beam_to_instrument``).
     """
     if system == "beam":
-        v = beam_to_instrument(v, beam_angle, convex)
+        v = beam_to_instrument(v, beam_angle, convex, three_beam)
         system = "instrument"
     xyz = v[..., :3]
     if system == "instrument":
@@ -623,29 +700,141 @@ def vertical_ranges(
 FACINGS = ("auto", "down", "up")
 
 
-def _facing_per_ensemble(pd0: Pd0, facing: str) -> np.ndarray:
-    """Up-facing flag per ensemble: the system configuration bit, or the caller's choice.
+@dataclass(frozen=True)
+class Facing:
+    """Which way each ensemble's bottom track and profile look, and why.
 
-    The bit is trusted when it is constant for each instrument (serial number); a bit that
-    changes between ensembles of one instrument (as in the REMUS 600 file, whose alternate
-    ensembles claim to face up while all see the same seabed) cannot be trusted.
+    ``bottom_up`` and ``profile_up`` are per-ensemble flags (True: facing up); ``notes``
+    says, in one line per instrument, what was decided from the data.
+    """
+
+    bottom_up: np.ndarray
+    profile_up: np.ndarray
+    notes: tuple[str, ...] = ()
+
+    @property
+    def dual_head(self) -> bool:
+        """Profiles looking both ways in one file."""
+        return bool(self.profile_up.any() and not self.profile_up.all())
+
+
+def _echo_votes(pd0: Pd0, rows: np.ndarray, depth: np.ndarray, altitude: np.ndarray):
+    """How often the profiles of ``rows`` show the surface and the seabed where they could.
+
+    A boundary (the sea surface for an up-looking head, the seabed for a down-looking one)
+    is the strongest echo of a profile that reaches it. For the profiles whose span (bin 1
+    to the last bin) holds the transducer depth, count those whose strongest beam-mean
+    echo lies within 1.5 cells of it; likewise for the bottom-track altitude.
+
+    Returns
+    -------
+    tuple of int
+        (surface seen, surface in span, seabed seen, seabed in span).
+    """
+    if not len(rows):
+        return 0, 0, 0, 0
+    echo = pd0.echo_intensity[rows, :, :4].astype(float).mean(axis=2)
+    ranges = pd0.bin_range[rows]
+    echo = np.where(np.isfinite(ranges), echo, -np.inf)
+    peak = ranges[np.arange(len(rows)), np.argmax(echo, axis=1)]
+    cell = pd0.fields["cell_size"][rows] / 100.0
+    first, last = ranges[:, 0], np.nanmax(ranges, axis=1)
+    with np.errstate(invalid="ignore"):
+        d_in = (depth[rows] > first) & (depth[rows] < last)
+        a_in = (altitude[rows] > first) & (altitude[rows] < last)
+        near_d = d_in & (np.abs(peak - depth[rows]) <= 1.5 * cell)
+        near_a = a_in & (np.abs(peak - altitude[rows]) <= 1.5 * cell)
+    return int(near_d.sum()), int(d_in.sum()), int(near_a.sum()), int(a_in.sum())
+
+
+def _profile_looks_up(seen_d: int, in_d: int, seen_a: int, in_a: int) -> bool | None:
+    """Up (True), down (False) or undecided (None) from ``_echo_votes``' counts: a head
+    shows the boundary it faces in most profiles that reach it (>= 50 % of at least 10)
+    and, facing away, the seabed in few (< 20 % of at least 50)."""
+    surface = in_d >= 10 and seen_d >= 0.5 * in_d
+    seabed = in_a >= 10 and seen_a >= 0.5 * in_a
+    blind_to_seabed = in_a >= 50 and seen_a < 0.2 * in_a
+    up, down = surface or (blind_to_seabed and not seabed), seabed and not surface
+    return True if up and not down else False if down and not up else None
+
+
+def decide_facing(pd0: Pd0, facing: str = "auto") -> Facing:
+    """Facing of bottom track and profile per ensemble, from the data where the bit lies.
+
+    The system configuration's up/down bit is kept where it is constant for an instrument
+    (serial number; a file without serial numbers is one instrument). Where it changes
+    between ensembles of one instrument it is checked against the data, for each value of
+    the bit separately:
+
+    - bottom track: an up-looking head would track the sea surface, at a range equal to the
+      transducer depth. Valid bottom-track ranges away from that depth (more than 10 % +
+      0.5 m, in most ensembles) are a seabed: that bottom track looks down.
+    - profile: the strongest echo sits at the boundary the head looks at (``_echo_votes``):
+      at the transducer depth for an up-looking head, at the bottom-track altitude for a
+      down-looking one (``_profile_looks_up``); without a clear answer the bit is kept.
+
+    Profiles that end up looking both ways are a dual-head file: ``adcp`` rows ``up`` and
+    ``down``. ``facing`` 'up' or 'down' overrides everything.
     """
     if facing not in FACINGS:
         raise ValueError(f"facing must be one of {FACINGS}, not {facing!r}")
+    n = len(pd0)
     if facing != "auto":
-        return np.full(len(pd0), facing == "up")
-    upward = pd0.upward
-    serial = pd0.fields["serial_number"]
+        flags = np.full(n, facing == "up")
+        return Facing(flags, flags.copy(), (f"facing {facing} for every ensemble, as given",))
+    bit = pd0.upward
+    bottom_up, profile_up = bit.copy(), bit.copy()
+    serial = np.nan_to_num(pd0.fields.get("serial_number", np.full(n, np.nan)), nan=-1.0)
+    depth = pd0.fields["transducer_depth"] / 10.0
+    ranges = pd0.bt_range
+    valid = np.isfinite(ranges).sum(axis=1)
+    altitude = np.nansum(ranges, axis=1) / np.where(valid > 0, valid, np.nan)
+    notes = []
     for s in np.unique(serial):
-        bits = upward[serial == s]
-        if bits.any() and not bits.all():
-            raise MissionError(
-                pd0.file,
-                f"the up/down bit changes between ensembles of instrument {int(s)} "
-                f"({int(bits.sum())} up, {int((~bits).sum())} down); say which way it faces "
-                "with --facing down or --facing up",
+        mine = serial == s
+        if bit[mine].all() or not bit[mine].any():
+            continue
+        who = f"instrument {int(s)}" if s >= 0 else "the instrument"
+        parts = [
+            f"{who}: the up/down bit changes between ensembles "
+            f"({int(bit[mine].sum())} up, {int((~bit[mine]).sum())} down)"
+        ]
+        decided = {True: False, False: False}
+        for value, label in ((True, "up"), (False, "down")):
+            rows = np.flatnonzero(mine & (bit == value))
+            lock = rows[np.isfinite(altitude[rows]) & (depth[rows] > 1.0)]
+            if len(lock) >= 10:
+                surface = np.abs(altitude[lock] - depth[lock]) <= 0.1 * depth[lock] + 0.5
+                looks_up = surface.mean() > 0.5
+                bottom_up[rows] = looks_up
+                parts.append(
+                    f"bottom track of the '{label}' ensembles "
+                    f"{'tracks the surface' if looks_up else 'tracks the seabed'} "
+                    f"(median range {np.median(altitude[lock]):.1f} m, transducer "
+                    f"{np.median(depth[lock]):.1f} m deep): taken as "
+                    f"{'up' if looks_up else 'down'}-looking"
+                )
+            seen_d, in_d, seen_a, in_a = _echo_votes(pd0, rows, depth, altitude)
+            looks_up = _profile_looks_up(seen_d, in_d, seen_a, in_a)
+            evidence = (
+                f"strongest echo at the surface in {seen_d} of {in_d} profiles reaching it, "
+                f"at the seabed in {seen_a} of {in_a}"
             )
-    return upward
+            if looks_up is None:
+                parts.append(f"'{label}' profiles: {evidence}: no clear answer, bit kept")
+            else:
+                profile_up[rows] = looks_up
+                decided[value] = True
+                parts.append(
+                    f"'{label}' profiles: {evidence}: {'up' if looks_up else 'down'}-looking"
+                )
+        if profile_up[mine].any() and not profile_up[mine].all():
+            if all(decided.values()):
+                parts.append("a dual-head file: adcp rows up and down")
+            else:
+                parts.append("adcp direction follows the bit")
+        notes.append("; ".join(parts))
+    return Facing(bottom_up, profile_up, tuple(notes))
 
 
 def _groups(pd0: Pd0, upward: np.ndarray) -> list[tuple[np.ndarray, dict]]:
@@ -690,43 +879,302 @@ def body_attitude(pd0: Pd0, mounting=(0.0, 0.0, 0.0)) -> np.ndarray:
     return out
 
 
-def pd0_streams(
+def sound_speed_medwin(temperature, salinity, depth):
+    """Speed of sound in sea water [m/s], Medwin (1975): c = 1449.2 + 4.6 T - 0.055 T^2
+    + 0.00029 T^3 + (1.34 - 0.010 T)(S - 35) + 0.016 z, for T [degC] 0-35, S [ppt] 0-45,
+    z [m] 0-1000 (within about 0.2 m/s of the UNESCO equation there).
+
+    Parameters
+    ----------
+    temperature, salinity, depth : array_like
+        Water temperature [degC], salinity [ppt] and depth [m], broadcast together.
+
+    Returns
+    -------
+    numpy.ndarray
+        Speed of sound [m/s].
+    """
+    T = np.asarray(temperature, dtype=float)
+    S = np.asarray(salinity, dtype=float)
+    z = np.asarray(depth, dtype=float)
+    return (
+        1449.2 + 4.6 * T - 0.055 * T**2 + 0.00029 * T**3 + (1.34 - 0.010 * T) * (S - 35.0)
+        + 0.016 * z
+    )  # fmt: skip
+
+
+SOUND_SPEEDS = ("auto", "file")
+_EZ_SOUND_SPEED = 6  # EZ bit: the instrument computed EC from ED, ES and ET
+
+
+def _sound_speed(pd0: Pd0, sound_speed) -> tuple[np.ndarray, str | None]:
+    """Per-ensemble speed of sound to rescale to, and a note saying where it came from."""
+    ec = pd0.fields["speed_of_sound"]
+    if sound_speed is None or sound_speed == "file":
+        return ec, None
+    if not isinstance(sound_speed, str):
+        return np.full(len(pd0), float(sound_speed)), f"speed of sound {sound_speed} m/s, as given"
+    if sound_speed != "auto":
+        raise ValueError(f"sound_speed must be a number or one of {SOUND_SPEEDS}")
+    computed = (pd0.fields["sensor_source"].astype(np.int64) >> _EZ_SOUND_SPEED) & 1
+    temperature = pd0.fields["temperature"] / 100.0
+    fixed = (computed == 0) & np.isfinite(temperature) & (temperature > -5) & (temperature < 40)
+    if not fixed.any():
+        return ec, None
+    depth = np.nan_to_num(pd0.fields["transducer_depth"] / 10.0)
+    c = np.where(fixed, sound_speed_medwin(temperature, pd0.fields["salinity"], depth), ec)
+    salinity = np.median(pd0.fields["salinity"][fixed])
+    note = (
+        f"speed of sound: the instrument used a fixed {np.median(ec[fixed]):.0f} m/s (EZ); "
+        f"recomputed per ensemble from its temperature, salinity {salinity:.0f} ppt and "
+        f"depth (Medwin 1975): median {np.median(c[fixed]):.1f} m/s, velocities and ranges "
+        f"scaled by {np.median(c[fixed] / ec[fixed]):.4f} (--sound-speed file keeps the file's)"
+    )
+    return c, note
+
+
+_BAM32 = 180.0 / 2.0**31  # deg per count of a 32-bit binary angle
+_REMUS_NAV_LENGTH = 54
+
+
+def _nmea_degrees(value: str, hemisphere: str) -> float:
+    number = float(value)
+    degrees = number // 100
+    out = degrees + (number - 100 * degrees) / 60.0
+    return -out if hemisphere in ("S", "W") else out
+
+
+def _tod(text: str) -> float:
+    return int(text[0:2]) * 3600.0 + int(text[2:4]) * 60.0 + float(text[4:])
+
+
+def _ascii_gga(text: str):
+    """(tod, lat, lon, quality, hdop) of an ASCII GGA sentence, or None without a fix."""
+    parts = text.split("*")[0].strip().split(",")
+    if len(parts) < 9 or not parts[0].endswith("GGA") or not parts[2] or not parts[6]:
+        return None
+    quality = int(parts[6])
+    if quality == 0:
+        return None
+    hdop = float(parts[8]) if parts[8] else np.nan
+    lat = _nmea_degrees(parts[2], parts[3])
+    lon = _nmea_degrees(parts[4], parts[5])
+    return _tod(parts[1]), lat, lon, quality, hdop
+
+
+def _binary_gga(payload: bytes):
+    """RDI's binary form of GGA in WinRiver II blocks (NMEA ID 104): '$GPGGA' NUL, the
+    time of day as 'hhmmss.ss' NUL, latitude f64 [deg], 'N'/'S', longitude f64 [deg],
+    'E'/'W', quality u8, satellites u8, HDOP f32, ..."""
+    if len(payload) < 41 or not payload.startswith(b"$"):
+        return None
+    try:
+        tod = _tod(payload[7:16].decode("ascii"))
+    except (UnicodeDecodeError, ValueError):
+        return None
+    lat = np.frombuffer(payload[17:25], "<f8")[0]
+    lon = np.frombuffer(payload[26:34], "<f8")[0]
+    quality = payload[35]
+    hdop = float(np.frombuffer(payload[37:41], "<f4")[0])
+    if quality == 0 or (lat == 0 and lon == 0):
+        return None
+    lat = -lat if payload[25:26] == b"S" else lat
+    lon = -lon if payload[34:35] == b"W" else lon
+    return tod, float(lat), float(lon), int(quality), hdop
+
+
+def _utc_of_day(t_ref: np.ndarray, tod: np.ndarray) -> np.ndarray:
+    """UTC [s] of a time of day, on the day (of the days around t_ref) nearest t_ref."""
+    day = np.floor(t_ref / 86400.0) * 86400.0
+    candidates = day[:, None] + tod[:, None] + 86400.0 * np.array([-1.0, 0.0, 1.0])
+    best = np.argmin(np.abs(candidates - t_ref[:, None]), axis=1)
+    return candidates[np.arange(len(t_ref)), best]
+
+
+def gnss_fixes(pd0: Pd0) -> tuple[pd.DataFrame, dict]:
+    """GNSS fixes that WinRiver wrote into the file (GGA of types 0x2022 and 0x2101).
+
+    ``t`` is on the instrument's clock: the ensemble time less the message's age (the
+    float64 delta time of a 0x2022 block: how long before the ensemble the sentence was
+    received; 0x2101 has none: the ensemble time). The GGA time of day (UTC, on the
+    ensemble's date) gives ``utc``, so that ``t - utc`` is the instrument clock's offset
+    from GPS time plus the receiver's latency. ``sigma_h`` is HDOP x UERE / sqrt(2) with the
+    quality's UERE (``nmea.UERE_BY_QUALITY``).
+    Returns the fixes (t, lat, lon, sigma_h, utc, quality) and counts by kind.
+    """
+    from navfusion.io.nmea import UERE_BY_QUALITY
+
+    t_ens = pd0.time
+    rows, found = [], Counter()
+    for row, raw in pd0.blocks.get(WINRIVER2_NMEA, []):
+        if len(raw) < 14:
+            continue
+        spid, size = int.from_bytes(raw[2:4], "little"), int.from_bytes(raw[4:6], "little")
+        age = float(np.frombuffer(raw[6:14], "<f8")[0])
+        payload = raw[14 : 14 + size]
+        if spid == 104:
+            fix = _binary_gga(payload)
+        elif spid == 4:
+            fix = _ascii_gga(payload.decode("ascii", "replace"))
+        else:
+            continue
+        found["gga"] += 1
+        if fix is None:
+            found["gga_no_fix"] += 1
+            continue
+        rows.append((t_ens[row] - age, *fix))
+    if not rows:  # WinRiver I: ASCII GGA, no age
+        for row, raw in pd0.blocks.get(WINRIVER_GGA, []):
+            found["gga"] += 1
+            fix = _ascii_gga(raw[4:].decode("ascii", "replace"))
+            if fix is None:
+                found["gga_no_fix"] += 1
+                continue
+            rows.append((t_ens[row], *fix))
+    columns = ["t", "tod", "lat", "lon", "quality", "hdop"]
+    frame = pd.DataFrame(rows, columns=columns, dtype=float)
+    frame = frame[np.isfinite(frame["t"].to_numpy(float))]
+    uere = frame["quality"].map(UERE_BY_QUALITY).astype(float)
+    frame["sigma_h"] = frame["hdop"] * uere / np.sqrt(2.0)
+    frame["utc"] = _utc_of_day(frame["t"].to_numpy(float), frame["tod"].to_numpy(float))
+    return frame[["t", "lat", "lon", "sigma_h", "utc", "quality"]].reset_index(drop=True), dict(
+        found
+    )
+
+
+def navigation_positions(pd0: Pd0) -> tuple[pd.DataFrame, str | None]:
+    """Positions of the navigation block 0x2000, with the layout they were read by.
+
+    - VmDas (78 bytes and more; RDI "VmDas User's Guide", navigation output data): UTC date
+      (day, month, year) at bytes 2-5, first and last fix of the ensemble interval as
+      32-bit binary angles (x 180 / 2^31 deg) at bytes 14/18 and 26/30, the last fix's UTC
+      time [1e-4 s] at byte 22. These are GNSS fixes: ``layout`` 'vmdas'.
+    - REMUS (54 bytes): the same fields two bytes later (positions at 16/20 and 28/32),
+      holding the vehicle's own navigation: ``layout`` 'remus'. Checked against the
+      vehicle's CSV log of the OOI REMUS 600 file.
+
+    Returns (t, lat, lon[, utc]) at the ensemble time (the last fix), and the layout.
+    """
+    blocks = pd0.blocks.get(NAVIGATION, [])
+    if not blocks:
+        return pd.DataFrame(columns=["t", "lat", "lon"]), None
+    length = len(blocks[0][1])
+    layout = "remus" if length == _REMUS_NAV_LENGTH else "vmdas" if length >= 78 else None
+    if layout is None:
+        return pd.DataFrame(columns=["t", "lat", "lon"]), None
+    at = 28 if layout == "remus" else 26
+    rows = np.array([r for r, _ in blocks])
+    raw = np.frombuffer(b"".join(b[:length] for _, b in blocks), np.uint8).reshape(-1, length)
+    lat = raw[:, at : at + 4].copy().view("<i4")[:, 0] * _BAM32
+    lon = raw[:, at + 4 : at + 8].copy().view("<i4")[:, 0] * _BAM32
+    frame = pd.DataFrame({"t": pd0.time[rows], "lat": lat, "lon": lon})
+    if layout == "vmdas":
+        time = raw[:, 22:26].copy().view("<u4")[:, 0]
+        day = pd.to_datetime(
+            pd.DataFrame(
+                {"year": raw[:, 4] + 256 * raw[:, 5].astype(int), "month": raw[:, 3],
+                 "day": raw[:, 2]}
+            ),
+            errors="coerce", utc=True,
+        )  # fmt: skip
+        seconds = (day - pd.Timestamp(0, tz="UTC")).dt.total_seconds().to_numpy(float)
+        frame["utc"] = np.where(time == 0x7FFFFFFF, np.nan, seconds + time * 1e-4)
+    valid = (
+        np.isfinite(frame["t"])
+        & (np.abs(frame["lat"]) <= 90)
+        & (np.abs(frame["lon"]) <= 180)
+        & ~((frame["lat"] == 0) & (frame["lon"] == 0))
+    )
+    return frame[valid].reset_index(drop=True), layout
+
+
+@dataclass
+class Pd0Streams:
+    """What ``pd0_import`` made of a PD0: streams, ensembles left out by stream and reason,
+    one-line notes, and counts (``three_beam_bottom_track``, GGA sentences, ...)."""
+
+    streams: dict[str, pd.DataFrame]
+    refused: dict[str, dict[str, int]]
+    notes: list[str]
+    counts: dict[str, int]
+    facing: Facing
+    gnss_utc_offset: float | None = None  # median instrument clock - GPS UTC [s]
+
+
+def undecoded_types(pd0: Pd0) -> dict[int, int]:
+    """Data type IDs this reader does not decode, with their occurrence counts."""
+    return {k: v for k, v in pd0.data_types.items() if k not in DECODED_TYPES}
+
+
+def pd0_import(
     pd0: Pd0,
     mounting=(0.0, 0.0, 0.0),
     facing: str = "auto",
-    sound_speed: float | None = None,
-) -> tuple[dict[str, pd.DataFrame], dict[str, dict[str, int]]]:
-    """The mission streams of a PD0 file, and the ensembles left out by stream and reason.
+    sound_speed: float | str | None = "auto",
+) -> Pd0Streams:
+    """The mission streams of a PD0 file, with what was decided and left out.
 
-    - ``dvl``: from down-facing ensembles: the vehicle's velocity over the seabed (minus
-      the bottom-track velocity) in body axes and the altitude, the mean of the beams'
-      heights above the bottom (``vertical_ranges``). Empty velocity: no bottom lock.
-    - ``adcp``: every bin of every ensemble with a velocity data type: water velocity
-      relative to the vehicle in body axes, ``range`` the bin centre's distance along the
-      instrument axis. Empty velocity: bin not resolved.
+    - ``dvl``: the vehicle's velocity over the seabed (minus the bottom-track velocity) in
+      body axes and the altitude, the mean of the beams' heights above the bottom
+      (``vertical_ranges``), from every ensemble whose bottom track looks down
+      (``decide_facing``). Three-beam solutions are formed in beam coordinates (one beam
+      lost) and counted in ``counts['three_beam_bottom_track']`` (in other coordinates the
+      instrument formed them: counted where exactly three beams have a range).
+    - ``adcp``: every bin of every ensemble: water velocity relative to the vehicle in
+      body axes, ``direction`` from the profile's facing, ``range`` the bin centre's
+      distance along the instrument axis. Empty velocity: bin not resolved.
     - ``attitude``: the body's roll, pitch, yaw from the PD0's roll, pitch, heading.
+    - ``depth``: the transducer depth of the variable leader (the instrument's pressure
+      sensor, or the depth the vehicle sent it), when it changes within the file; column
+      ``source`` = ``pd0_transducer_depth``.
+    - ``gnss``: WinRiver's GGA (``gnss_fixes``) or VmDas navigation fixes.
+    - ``navlog``: the REMUS navigation block's position (``navigation_positions``), with
+      the transducer depth, the PD0 attitude and the bottom-track body velocity.
 
-    ``sound_speed`` [m/s], when given, rescales velocities and ranges from the speed of
-    sound the instrument used (variable leader EC) to the true one: Doppler shift and
-    travel time both scale with it.
+    ``sound_speed``: 'auto' recomputes the speed of sound per ensemble where the instrument
+    used a fixed one (``_sound_speed``), 'file' or None keeps the file's, a number [m/s]
+    applies it; velocities and ranges scale with c / EC (Doppler shift and travel time).
     """
     t = pd0.time
+    n = len(pd0)
     refused: dict[str, dict[str, int]] = {}
+    notes: list[str] = []
+    counts: dict[str, int] = {}
     good_time = np.isfinite(t)
     if not good_time.all():
         refused["ensembles"] = {"bad_clock": int((~good_time).sum())}
-    upward = _facing_per_ensemble(pd0, facing)
-    scale = np.ones(len(pd0)) if sound_speed is None else sound_speed / pd0.fields["speed_of_sound"]
+    face = decide_facing(pd0, facing)
+    notes += list(face.notes)
+    c, note = _sound_speed(pd0, sound_speed)
+    if note:
+        notes.append(note)
+    scale = c / pd0.fields["speed_of_sound"]
     attitude_d = np.column_stack([pd0.roll, pd0.pitch, pd0.heading])
 
-    bt_b = np.full((len(pd0), 3), np.nan)
+    bt_raw = pd0.bt_velocity
+    bt_b = np.full((n, 3), np.nan)
     prof_b = np.full((*pd0.velocity.shape[:2], 3), np.nan)
-    for rows, setup in _groups(pd0, upward):
-        kw = dict(setup, attitude=attitude_d[rows] if setup["system"] == "earth" else None)
-        system = kw.pop("system")
-        bt_b[rows] = to_body(pd0.bt_velocity[rows] * scale[rows, None], system, mounting, **kw)
-        prof_b[rows] = to_body(
-            pd0.profile_velocity[rows] * scale[rows, None, None], system, mounting, **kw
+    for up_flags, target in ((face.bottom_up, "bt"), (face.profile_up, "profile")):
+        for rows, setup in _groups(pd0, up_flags):
+            kw = dict(setup, attitude=attitude_d[rows] if setup["system"] == "earth" else None)
+            system = kw.pop("system")
+            if target == "bt":
+                bt_b[rows] = to_body(
+                    bt_raw[rows] * scale[rows, None], system, mounting, three_beam=True, **kw
+                )
+            else:
+                prof_b[rows] = to_body(
+                    pd0.profile_velocity[rows] * scale[rows, None, None], system, mounting, **kw
+                )
+    beam_system = pd0.coordinate_system == "beam"
+    n_valid = np.where(
+        beam_system, np.isfinite(bt_raw).sum(axis=1), np.isfinite(pd0.bt_range).sum(axis=1)
+    )
+    three = (n_valid == 3) & np.isfinite(bt_b).all(axis=1) & ~face.bottom_up & good_time
+    if pd0.has_bottom_track.any():
+        counts["three_beam_bottom_track"] = int(three.sum())
+        counts["four_beam_bottom_track"] = int(
+            ((n_valid == 4) & np.isfinite(bt_b).all(axis=1) & ~face.bottom_up & good_time).sum()
         )
 
     heights = vertical_ranges(
@@ -735,22 +1183,20 @@ def pd0_streams(
     n_beams = np.isfinite(heights).sum(axis=1)
     with np.errstate(invalid="ignore"):
         altitude = np.nansum(heights, axis=1) / np.where(n_beams > 0, n_beams, np.nan)
-    down = good_time & ~upward & pd0.has_bottom_track
-    if (~upward & ~pd0.has_bottom_track).any():
+    down = good_time & ~face.bottom_up & pd0.has_bottom_track
+    if (~face.bottom_up & ~pd0.has_bottom_track).any():
         refused.setdefault("dvl", {})["no_bottom_track_data"] = int(
-            (~upward & ~pd0.has_bottom_track).sum()
+            (~face.bottom_up & ~pd0.has_bottom_track).sum()
         )
-    if upward.any():
-        refused.setdefault("dvl", {})["upward_facing"] = int(upward.sum())
+    if (face.bottom_up & pd0.has_bottom_track).any():
+        refused.setdefault("dvl", {})["upward_facing"] = int(
+            (face.bottom_up & pd0.has_bottom_track).sum()
+        )
+    v_b = -bt_b
     dvl = pd.DataFrame(
-        {
-            "t": t[down],
-            "vx": -bt_b[down, 0],
-            "vy": -bt_b[down, 1],
-            "vz": -bt_b[down, 2],
-            "altitude": altitude[down],
-        }
-    )
+        {"t": t[down], "vx": v_b[down, 0], "vy": v_b[down, 1], "vz": v_b[down, 2],
+         "altitude": altitude[down]}
+    )  # fmt: skip
     attitude_b = body_attitude(pd0, mounting)
     attitude = pd.DataFrame(
         {"t": t, "roll": attitude_b[:, 0], "pitch": attitude_b[:, 1], "yaw": attitude_b[:, 2]}
@@ -763,7 +1209,7 @@ def pd0_streams(
     adcp = pd.DataFrame(
         {
             "t": t[ens],
-            "direction": np.where(upward[ens], "up", "down"),
+            "direction": np.where(face.profile_up[ens], "up", "down"),
             "bin": k.astype(np.int64),
             "range": (pd0.bin_range * scale[:, None])[ens, k],
             "vx": prof_b[ens, k, 0],
@@ -772,6 +1218,72 @@ def pd0_streams(
         }
     )
     streams = {"dvl": dvl, "attitude": attitude, "adcp": adcp}
-    return {
-        name: frame.reset_index(drop=True) for name, frame in streams.items() if len(frame)
-    }, refused
+
+    depth_m = pd0.fields["transducer_depth"] / 10.0
+    if good_time.any() and np.ptp(depth_m[good_time]) > 0:
+        streams["depth"] = pd.DataFrame(
+            {"t": t[good_time], "depth": depth_m[good_time], "source": "pd0_transducer_depth"}
+        )
+        notes.append(
+            f"depth: the transducer depth the instrument reports (0.1 m steps, "
+            f"{np.min(depth_m[good_time]):.1f} to {np.max(depth_m[good_time]):.1f} m), from "
+            "its pressure sensor or the vehicle's depth sent to it; depth.csv column source"
+        )
+
+    fixes, found = gnss_fixes(pd0)
+    offset = None
+    if found:
+        counts["gga_sentences"] = found.get("gga", 0)
+        if found.get("gga_no_fix"):
+            refused.setdefault("gnss", {})["no_fix"] = found["gga_no_fix"]
+    if len(fixes):
+        streams["gnss"] = fixes[["t", "lat", "lon", "sigma_h"]]
+        offset = float(np.median(fixes["t"] - fixes["utc"]))
+        notes.append(
+            f"gnss: {len(fixes)} GGA fixes from WinRiver blocks, on the instrument's clock "
+            f"(ensemble time less each message's age); instrument clock - GPS UTC = "
+            f"{offset:+.2f} s (median of the GGA times, latency included)"
+        )
+    nav, layout = navigation_positions(pd0)
+    if layout == "vmdas" and len(nav) and "gnss" not in streams:
+        streams["gnss"] = nav[["t", "lat", "lon"]]
+        if np.isfinite(nav["utc"]).any():
+            offset = float(np.nanmedian(nav["t"] - nav["utc"]))
+        notes.append(f"gnss: {len(nav)} VmDas navigation fixes (block 0x2000)")
+    elif layout == "remus" and len(nav):
+        rows = np.searchsorted(t, nav["t"].to_numpy())
+        rows = np.clip(rows, 0, n - 1)
+        w = np.where(~face.bottom_up[rows], v_b[rows, 2], np.nan)
+        streams["navlog"] = pd.DataFrame(
+            {"t": nav["t"], "lat": nav["lat"], "lon": nav["lon"], "depth": depth_m[rows],
+             "roll": attitude_b[rows, 0], "pitch": attitude_b[rows, 1],
+             "yaw": attitude_b[rows, 2], "u": np.where(~face.bottom_up[rows], v_b[rows, 0], np.nan),
+             "v": np.where(~face.bottom_up[rows], v_b[rows, 1], np.nan), "w": w}
+        )  # fmt: skip
+        notes.append(
+            f"navlog: the vehicle's own navigation (REMUS block 0x2000, {len(nav)} positions) "
+            "with the transducer depth, the PD0 attitude and the bottom-track velocity"
+        )
+    skipped_types = undecoded_types(pd0)
+    if skipped_types:
+        listed = ", ".join(
+            f"0x{k:04X}{' (' + TYPE_NAMES[k] + ')' if k in TYPE_NAMES else ''} x{v}"
+            for k, v in skipped_types.items()
+        )
+        notes.append(f"undecoded data types: {listed}")
+    out = {name: frame.reset_index(drop=True) for name, frame in streams.items() if len(frame)}
+    return Pd0Streams(out, refused, notes, counts, face, offset)
+
+
+def pd0_streams(
+    pd0: Pd0,
+    mounting=(0.0, 0.0, 0.0),
+    facing: str = "auto",
+    sound_speed: float | str | None = "file",
+) -> tuple[dict[str, pd.DataFrame], dict[str, dict[str, int]]]:
+    """The streams of ``pd0_import`` and the ensembles left out by stream and reason.
+
+    ``sound_speed`` defaults to the file's own here (``pd0_import`` and the importer
+    default to 'auto')."""
+    result = pd0_import(pd0, mounting, facing=facing, sound_speed=sound_speed)
+    return result.streams, result.refused

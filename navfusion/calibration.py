@@ -1,0 +1,222 @@
+"""DVL clock and mounting calibration against an independent position reference.
+
+- ``estimate_clock_offset``: the offset between a velocity stream's clock and a position
+  stream's clock, by cross-correlating the horizontal speed the DVL measures with the speed
+  differenced from the positions (speed is independent of heading, so a compass error does
+  not bias it).
+- ``calibrate_dvl``: heading misalignment and scale factor of a DVL by least squares of its
+  dead-reckoned displacements against the reference's displacements over the same
+  intervals, in the spirit of Kinsey & Whitcomb (2004), "In situ alignment calibration of
+  attitude and Doppler sensors for precision underwater vehicle navigation" (their
+  displacement-matching least squares, reduced here to the horizontal plane: the
+  displacement pairs are complex numbers n + i e and the unknown is one complex factor
+  k = s exp(i alpha)).
+- ``dead_reckon``: the horizontal track from body velocities and yaw.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from navfusion.earth import radii_of_curvature
+
+
+def local_ne(lat, lon, lat0: float, lon0: float) -> np.ndarray:
+    """(n, 2) north, east [m] of positions [deg] from (lat0, lon0), with the meridian and
+    transverse radii of curvature at lat0 (Groves eq. 2.105-2.106): a local tangent plane,
+    exact to first order over the few km of a survey."""
+    R_N, R_E = radii_of_curvature(np.radians(lat0))
+    n = np.radians(np.asarray(lat, dtype=float) - lat0) * R_N
+    e = np.radians(np.asarray(lon, dtype=float) - lon0) * R_E * np.cos(np.radians(lat0))
+    return np.column_stack([n, e])
+
+
+def _fill(t: np.ndarray, values: np.ndarray, max_gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Values with NaN rows bridged linearly across gaps up to ``max_gap`` s; the rows left
+    NaN (longer gaps) are set to zero. Returns the values and a mask of the bridged-or-
+    valid rows."""
+    good = np.isfinite(values).all(axis=1)
+    if good.sum() < 2:
+        raise ValueError("fewer than two valid velocities")
+    out = np.column_stack([np.interp(t, t[good], values[good, k]) for k in range(values.shape[1])])
+    idx = np.searchsorted(t[good], t)
+    prev = t[good][np.clip(idx - 1, 0, good.sum() - 1)]
+    nxt = t[good][np.clip(idx, 0, good.sum() - 1)]
+    ok = good | ((nxt - prev) <= max_gap)
+    out[~ok] = 0.0
+    return out, ok
+
+
+def dead_reckon(
+    t: np.ndarray,
+    v_b: np.ndarray,
+    yaw_deg: np.ndarray,
+    *,
+    misalignment_deg: float = 0.0,
+    scale: float = 1.0,
+    max_gap: float = 10.0,
+) -> np.ndarray:
+    """(n, 2) north, east [m] from the first epoch: the trapezoidal integral of
+    v_n = s R(yaw + alpha) (vx, vy), the horizontal body velocity turned by the yaw
+    (plus a DVL heading misalignment alpha) and scaled by s. NaN velocities (no lock) are
+    bridged linearly across gaps up to ``max_gap`` s, zero beyond.
+    """
+    v, _ = _fill(t, np.asarray(v_b, dtype=float)[:, :2], max_gap)
+    psi = np.radians(np.asarray(yaw_deg, dtype=float) + misalignment_deg)
+    vn = scale * (np.cos(psi) * v[:, 0] - np.sin(psi) * v[:, 1])
+    ve = scale * (np.sin(psi) * v[:, 0] + np.cos(psi) * v[:, 1])
+    dt = np.diff(t)
+    n = np.concatenate([[0.0], np.cumsum(0.5 * dt * (vn[1:] + vn[:-1]))])
+    e = np.concatenate([[0.0], np.cumsum(0.5 * dt * (ve[1:] + ve[:-1]))])
+    return np.column_stack([n, e])
+
+
+@dataclass(frozen=True)
+class ClockOffset:
+    """``offset`` [s] to add to the velocity stream's t to put it on the position clock;
+    ``correlation`` the peak correlation coefficient; ``samples`` the overlap [s]."""
+
+    offset: float
+    correlation: float
+    samples: int
+
+
+def _position_speed(gnss: pd.DataFrame, step: float) -> tuple[np.ndarray, np.ndarray]:
+    t = gnss["t"].to_numpy(float)
+    ne = local_ne(gnss["lat"], gnss["lon"], float(gnss["lat"].iloc[0]), float(gnss["lon"].iloc[0]))
+    grid = np.arange(t[0], t[-1], step)
+    n = np.interp(grid, t, ne[:, 0])
+    e = np.interp(grid, t, ne[:, 1])
+    k = max(1, int(round(1.0 / step)))  # central difference over 2 s
+    speed = np.full(len(grid), np.nan)
+    speed[k:-k] = np.hypot(n[2 * k :] - n[: -2 * k], e[2 * k :] - e[: -2 * k]) / (2 * k * step)
+    # no fix for more than 3 s around a grid time: no speed there
+    idx = np.searchsorted(t, grid)
+    gap = t[np.clip(idx, 0, len(t) - 1)] - t[np.clip(idx - 1, 0, len(t) - 1)]
+    speed[gap > 3.0] = np.nan
+    return grid, speed
+
+
+def estimate_clock_offset(
+    velocity: pd.DataFrame,
+    positions: pd.DataFrame,
+    *,
+    max_lag: float = 120.0,
+    resolution: float = 0.05,
+) -> ClockOffset:
+    """Offset between the clock of a velocity stream (t, vx, vy: dvl) and that of a position
+    stream (t, lat, lon: gnss), by cross-correlation of horizontal speeds.
+
+    The position speed is the central difference over 2 s of the positions resampled at
+    0.5 s; the DVL speed |(vx, vy)| is interpolated at t - lag for lags within
+    ``max_lag`` s of a coarse offset (zero when the spans overlap by half the shorter one,
+    else the difference of their mid-times, so that a clock hours off is found too). The
+    lag of the largest correlation coefficient, refined by a parabola through its
+    neighbours, is the offset.
+
+    Parameters
+    ----------
+    velocity : pandas.DataFrame
+        Columns t [s], vx, vy [m/s].
+    positions : pandas.DataFrame
+        Columns t [s], lat, lon [deg].
+    max_lag : float
+        Search half-width [s] around the coarse offset.
+    resolution : float
+        Lag step [s] of the search.
+
+    Returns
+    -------
+    ClockOffset
+        The offset to add to the velocity stream's t, with the peak correlation.
+    """
+    tv = velocity["t"].to_numpy(float)
+    sv = np.hypot(velocity["vx"].to_numpy(float), velocity["vy"].to_numpy(float))
+    good = np.isfinite(sv)
+    tv, sv = tv[good], sv[good]
+    if len(tv) < 10 or len(positions) < 10:
+        raise ValueError("too few velocities or positions")
+    grid, sp = _position_speed(positions.sort_values("t"), 0.5)
+    overlap = min(tv[-1], grid[-1]) - max(tv[0], grid[0])
+    shorter = min(tv[-1] - tv[0], grid[-1] - grid[0])
+    coarse = 0.0 if overlap >= 0.5 * shorter else 0.5 * (grid[0] + grid[-1] - tv[0] - tv[-1])
+    lags = coarse + np.arange(-max_lag, max_lag + resolution / 2, resolution)
+    best = np.full(len(lags), -np.inf)
+    counts = np.zeros(len(lags), dtype=int)
+    sp_ok = np.isfinite(sp)
+    for i, lag in enumerate(lags):
+        at = grid - lag
+        inside = sp_ok & (at >= tv[0]) & (at <= tv[-1])
+        if inside.sum() < 20:
+            continue
+        a = np.interp(at[inside], tv, sv)
+        b = sp[inside]
+        if a.std() == 0 or b.std() == 0:
+            continue
+        best[i] = np.corrcoef(a, b)[0, 1]
+        counts[i] = inside.sum()
+    if not np.isfinite(best).any():
+        raise ValueError("the streams never overlap within the search window")
+    i = int(np.argmax(best))
+    offset = lags[i]
+    if 0 < i < len(lags) - 1 and np.isfinite(best[i - 1]) and np.isfinite(best[i + 1]):
+        y0, y1, y2 = best[i - 1], best[i], best[i + 1]
+        denominator = y0 - 2 * y1 + y2
+        if denominator < 0:
+            offset += 0.5 * resolution * (y0 - y2) / denominator
+    return ClockOffset(float(offset), float(best[i]), int(counts[i] * 0.5))
+
+
+@dataclass(frozen=True)
+class DvlCalibration:
+    """Heading misalignment ``alpha`` [deg] (added to the yaw that turns the DVL's velocity)
+    and ``scale`` of a DVL, from ``pairs`` displacement pairs; ``residual`` the RMS
+    displacement misfit [m] after calibration."""
+
+    alpha: float
+    scale: float
+    pairs: int
+    residual: float
+
+
+def calibrate_dvl(
+    t: np.ndarray,
+    dr_ne: np.ndarray,
+    ref_ne: np.ndarray,
+    *,
+    window: float = 30.0,
+) -> DvlCalibration:
+    """Least-squares heading misalignment and scale of dead reckoning against a reference.
+
+    Over consecutive ``window``-second intervals, the dead-reckoned displacement z_d and the
+    reference displacement z_r (complex n + i e) satisfy z_r = k z_d with k = s exp(i alpha)
+    (a rotation of the track by alpha, clockwise seen from above, and a scale s). The
+    least-squares k = sum(conj(z_d) z_r) / sum(|z_d|^2) (Kinsey & Whitcomb 2004, reduced
+    to the plane).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Epochs [s] of both tracks.
+    dr_ne, ref_ne : numpy.ndarray
+        (n, 2) north, east [m] of the dead reckoning (uncalibrated) and the reference.
+    window : float
+        Interval length [s].
+
+    Returns
+    -------
+    DvlCalibration
+    """
+    edges = np.arange(t[0], t[-1] + window, window)
+    idx = np.unique(np.clip(np.searchsorted(t, edges), 0, len(t) - 1))
+    zd = np.diff(dr_ne[idx, 0] + 1j * dr_ne[idx, 1])
+    zr = np.diff(ref_ne[idx, 0] + 1j * ref_ne[idx, 1])
+    ok = np.isfinite(zd) & np.isfinite(zr) & (np.abs(zd) > 0)
+    if ok.sum() < 2:
+        raise ValueError("fewer than two displacement pairs")
+    k = np.sum(np.conj(zd[ok]) * zr[ok]) / np.sum(np.abs(zd[ok]) ** 2)
+    residual = float(np.sqrt(np.mean(np.abs(zr[ok] - k * zd[ok]) ** 2)))
+    return DvlCalibration(float(np.degrees(np.angle(k))), float(np.abs(k)), int(ok.sum()), residual)
