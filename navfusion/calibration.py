@@ -114,8 +114,8 @@ def estimate_clock_offset(
     0.5 s; the DVL speed |(vx, vy)| is interpolated at t - lag for lags within
     ``max_lag`` s of a coarse offset (zero when the spans overlap by half the shorter one,
     else the difference of their mid-times, so that a clock hours off is found too). The
-    lag of the largest correlation coefficient, refined by a parabola through its
-    neighbours, is the offset.
+    lag of the largest correlation coefficient (searched at 0.5 s, then at ``resolution``
+    around the peak), refined by a parabola through its neighbours, is the offset.
 
     Parameters
     ----------
@@ -143,23 +143,32 @@ def estimate_clock_offset(
     overlap = min(tv[-1], grid[-1]) - max(tv[0], grid[0])
     shorter = min(tv[-1] - tv[0], grid[-1] - grid[0])
     coarse = 0.0 if overlap >= 0.5 * shorter else 0.5 * (grid[0] + grid[-1] - tv[0] - tv[-1])
-    lags = coarse + np.arange(-max_lag, max_lag + resolution / 2, resolution)
-    best = np.full(len(lags), -np.inf)
-    counts = np.zeros(len(lags), dtype=int)
     sp_ok = np.isfinite(sp)
-    for i, lag in enumerate(lags):
-        at = grid - lag
-        inside = sp_ok & (at >= tv[0]) & (at <= tv[-1])
-        if inside.sum() < 20:
-            continue
-        a = np.interp(at[inside], tv, sv)
-        b = sp[inside]
-        if a.std() == 0 or b.std() == 0:
-            continue
-        best[i] = np.corrcoef(a, b)[0, 1]
-        counts[i] = inside.sum()
+
+    def correlations(lags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        best = np.full(len(lags), -np.inf)
+        counts = np.zeros(len(lags), dtype=int)
+        for i, lag in enumerate(lags):
+            at = grid - lag
+            inside = sp_ok & (at >= tv[0]) & (at <= tv[-1])
+            if inside.sum() < 20:
+                continue
+            a = np.interp(at[inside], tv, sv)
+            b = sp[inside]
+            if a.std() == 0 or b.std() == 0:
+                continue
+            best[i] = np.corrcoef(a, b)[0, 1]
+            counts[i] = inside.sum()
+        return best, counts
+
+    # a search at 0.5 s steps, then at ``resolution`` within 1 s of its peak
+    wide = coarse + np.arange(-max_lag, max_lag + 0.25, 0.5)
+    best, _ = correlations(wide)
     if not np.isfinite(best).any():
         raise ValueError("the streams never overlap within the search window")
+    centre = wide[int(np.argmax(best))]
+    lags = centre + np.arange(-1.0, 1.0 + resolution / 2, resolution)
+    best, counts = correlations(lags)
     i = int(np.argmax(best))
     offset = lags[i]
     if 0 < i < len(lags) - 1 and np.isfinite(best[i - 1]) and np.isfinite(best[i + 1]):
