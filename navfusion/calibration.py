@@ -197,6 +197,7 @@ def calibrate_dvl(
     ref_ne: np.ndarray,
     *,
     window: float = 30.0,
+    max_gap: float = 10.0,
 ) -> DvlCalibration:
     """Least-squares heading misalignment and scale of dead reckoning against a reference.
 
@@ -214,6 +215,8 @@ def calibrate_dvl(
         (n, 2) north, east [m] of the dead reckoning (uncalibrated) and the reference.
     window : float
         Interval length [s].
+    max_gap : float
+        Intervals holding a step between epochs longer than this [s] are left out.
 
     Returns
     -------
@@ -223,7 +226,8 @@ def calibrate_dvl(
     idx = np.unique(np.clip(np.searchsorted(t, edges), 0, len(t) - 1))
     zd = np.diff(dr_ne[idx, 0] + 1j * dr_ne[idx, 1])
     zr = np.diff(ref_ne[idx, 0] + 1j * ref_ne[idx, 1])
-    ok = np.isfinite(zd) & np.isfinite(zr) & (np.abs(zd) > 0)
+    gaps = np.concatenate([[0], np.cumsum(np.diff(t) > max_gap)])
+    ok = np.isfinite(zd) & np.isfinite(zr) & (np.abs(zd) > 0) & (np.diff(gaps[idx]) == 0)
     if ok.sum() < 2:
         raise ValueError("fewer than two displacement pairs")
     k = np.sum(np.conj(zd[ok]) * zr[ok]) / np.sum(np.abs(zd[ok]) ** 2)

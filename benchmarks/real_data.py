@@ -1,0 +1,154 @@
+"""Dead-reckoning drift on the real PD0 files of ../shared/data, before and after calibration.
+
+For each file with an independent position reference in it (the GPS in the RiverPro and
+WinRiver files' vendor blocks; the REMUS 600's own aided navigation, block 0x2000):
+
+1. import it with no option (``import_pd0``: sound speed, facing, gnss/navlog, clock check);
+2. the clock offset between the DVL and the reference, by speed cross-correlation
+   (``calibration.estimate_clock_offset``), and for the WinRiver files the instrument
+   clock's offset from GPS time read from the GGA time tags;
+3. dead reckoning from the bottom-track velocity and the instrument's heading
+   (``calibration.dead_reckon``); heading misalignment and scale estimated by least squares
+   on the first half (``calibration.calibrate_dvl``, Kinsey & Whitcomb 2004 style) and
+   applied to the second half, where the drift is measured from the reference position at
+   the half: final horizontal error / distance travelled (%DT), before and after;
+4. for the REMUS, the drift per 2 km segment (each restarted on the reference, none
+   spanning a gap in the file), with the first half's calibration, and the number of
+   jumps of its navigation (position resets from its acoustic or GPS fixes) in each.
+
+Run: ``python benchmarks/real_data.py`` (prints a table, a few seconds).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from navfusion.calibration import calibrate_dvl, dead_reckon, estimate_clock_offset, local_ne
+from navfusion.importers import import_pd0
+from navfusion.io.pd0 import gnss_fixes, read_pd0
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+GPS_FILES = ("RiverPro_test01.PD0", "winriver02_transect.PD0", "winriver02.PD0")
+SEGMENT_M = 2000.0
+
+
+def _tracks(streams: dict, reference: str):
+    """Common epochs (the dvl's, inside the reference's span), the dvl body velocity, the
+    yaw, and the reference's north/east at those epochs."""
+    dvl, att, ref = streams["dvl"], streams["attitude"], streams[reference]
+    t = dvl["t"].to_numpy(float)
+    t_ref = ref["t"].to_numpy(float)
+    inside = (t >= t_ref[0]) & (t <= t_ref[-1])
+    t = t[inside]
+    v_b = dvl[["vx", "vy"]].to_numpy(float)[inside]
+    # yaw interpolated on the unit circle
+    psi = np.radians(att["yaw"].to_numpy(float))
+    ta = att["t"].to_numpy(float)
+    yaw = np.degrees(np.arctan2(np.interp(t, ta, np.sin(psi)), np.interp(t, ta, np.cos(psi))))
+    ne_ref = local_ne(ref["lat"], ref["lon"], float(ref["lat"].iloc[0]), float(ref["lon"].iloc[0]))
+    ne = np.column_stack([np.interp(t, t_ref, ne_ref[:, k]) for k in range(2)])
+    return t, v_b, yaw, ne
+
+
+def _drift(t, v_b, yaw, ne, alpha=0.0, scale=1.0) -> tuple[float, float]:
+    """(final error [m], distance [m]) of dead reckoning started on the reference."""
+    dr = dead_reckon(t, v_b, yaw, misalignment_deg=alpha, scale=scale) + ne[0]
+    distance = float(np.hypot(*np.diff(ne, axis=0).T).sum())
+    return float(np.hypot(*(dr[-1] - ne[-1]))), distance
+
+
+def evaluate(streams: dict, reference: str) -> dict:
+    """Calibration on the first half, drift before/after on the second half."""
+    t, v_b, yaw, ne = _tracks(streams, reference)
+    half = np.searchsorted(t, 0.5 * (t[0] + t[-1]))
+    first = slice(0, half + 1)
+    second = slice(half, None)
+    dr_first = dead_reckon(t[first], v_b[first], yaw[first])
+    cal = calibrate_dvl(t[first], dr_first, ne[first] - ne[0])
+    before, distance = _drift(t[second], v_b[second], yaw[second], ne[second])
+    after, _ = _drift(t[second], v_b[second], yaw[second], ne[second], cal.alpha, cal.scale)
+    return {
+        "alpha_deg": cal.alpha,
+        "scale": cal.scale,
+        "distance_m": distance,
+        "before_pct_dt": 100.0 * before / distance,
+        "after_pct_dt": 100.0 * after / distance,
+        "t": t,
+        "v_b": v_b,
+        "yaw": yaw,
+        "ne": ne,
+        "half": half,
+        "calibration": cal,
+    }
+
+
+def segments(result: dict, length: float = SEGMENT_M, max_gap: float = 10.0):
+    """Per ``length``-metre segment (reference distance) of the whole track, restarted on
+    the reference; a segment never spans a gap of more than ``max_gap`` s (a new one starts
+    after it). Returns (half 1 or 2 where it starts, distance, %DT before, %DT after,
+    reference jumps > 5 m) per segment; the calibration is the first half's."""
+    t, v_b, yaw, ne, h = (result[k] for k in ("t", "v_b", "yaw", "ne", "half"))
+    cal = result["calibration"]
+    out = []
+    start = 0
+    while start < len(t) - 1:
+        steps = np.hypot(*np.diff(ne[start:], axis=0).T)
+        gap = np.flatnonzero(np.diff(t[start:]) > max_gap)
+        travelled = np.concatenate([[0.0], np.cumsum(steps)])
+        end = start + int(np.searchsorted(travelled, length))
+        if len(gap) and start + gap[0] < end:
+            start = start + gap[0] + 1  # restart after the gap; the piece before is short
+            continue
+        if end >= len(t):
+            break
+        rows = slice(start, end + 1)
+        before, d = _drift(t[rows], v_b[rows], yaw[rows], ne[rows])
+        after, _ = _drift(t[rows], v_b[rows], yaw[rows], ne[rows], cal.alpha, cal.scale)
+        jumps = int((steps[: end - start] > 5.0).sum())
+        out.append((1 if start < h else 2, d, 100 * before / d, 100 * after / d, jumps))
+        start = end
+    return out
+
+
+def main() -> int:
+    folder = DATA / "mhkit-dolfyn"
+    if not folder.is_dir():
+        print(f"no real data at {DATA}", file=sys.stderr)
+        return 1
+    print("file | clock: instrument - GPS (tags) | gnss - dvl (speeds) | alpha | scale | "
+          "distance | %DT before | %DT after")  # fmt: skip
+    for name in GPS_FILES:
+        path = folder / name
+        streams = import_pd0(path).mission.streams
+        fixes, _ = gnss_fixes(read_pd0(path))
+        tags = float(np.median(fixes["t"] - fixes["utc"]))
+        clock = estimate_clock_offset(streams["dvl"], streams["gnss"])
+        r = evaluate(streams, "gnss")
+        print(
+            f"{name} | {tags:+.2f} s | {clock.offset:+.2f} s (r {clock.correlation:.2f}) | "
+            f"{r['alpha_deg']:+.2f} deg | {r['scale']:.4f} | {r['distance_m']:.0f} m | "
+            f"{r['before_pct_dt']:.2f} | {r['after_pct_dt']:.2f}"
+        )
+    remus = DATA / "ooi-mi-dataset" / "remus600" / "adcp.adc"
+    if remus.is_file():
+        streams = import_pd0(remus).mission.streams
+        r = evaluate(streams, "navlog")
+        clock = estimate_clock_offset(streams["dvl"], streams["navlog"])
+        print(
+            f"REMUS 600 adcp.adc vs its own navigation | navlog - dvl {clock.offset:+.2f} s "
+            f"(r {clock.correlation:.2f}) | alpha {r['alpha_deg']:+.2f} deg | "
+            f"scale {r['scale']:.4f} ({r['calibration'].pairs} pairs of 30 s)"
+        )
+        for k, (half, d, before, after, jumps) in enumerate(segments(r), start=1):
+            print(
+                f"  segment {k} (half {half}): {d:.0f} m, {before:.2f} %DT before, "
+                f"{after:.2f} %DT after ({jumps} navigation jumps > 5 m)"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
