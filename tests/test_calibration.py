@@ -1,0 +1,77 @@
+"""DVL calibration and clock offsets on constructed tracks with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from navfusion.calibration import calibrate_dvl, dead_reckon, estimate_clock_offset, local_ne
+
+
+def _survey(n: int = 1200, dt: float = 1.0):
+    """A lawnmower-ish track: body speed 1.5 m/s with speed changes, heading turning."""
+    t = np.arange(n) * dt
+    u = 1.5 + 0.3 * np.sin(2 * np.pi * t / 97.0) + 0.2 * np.sin(2 * np.pi * t / 31.0)
+    v = 0.05 * np.cos(2 * np.pi * t / 53.0)
+    yaw = np.degrees(np.unwrap(np.radians(90.0 * np.floor(t / 300.0) + 10 * np.sin(t / 40.0))))
+    return t, np.column_stack([u, v]), yaw
+
+
+def test_dead_reckon_straight_line_closed_form():
+    t = np.linspace(0.0, 100.0, 101)
+    v = np.column_stack([np.full(101, 2.0), np.zeros(101)])
+    ne = dead_reckon(t, v, np.full(101, 30.0))
+    # 200 m along heading 30 deg: north 200 cos 30, east 200 sin 30
+    np.testing.assert_allclose(ne[-1], [200 * np.cos(np.radians(30)), 100.0], atol=1e-9)
+    bridged = v.copy()
+    bridged[40:45] = np.nan  # a 6 s gap is bridged linearly: same result for a constant v
+    np.testing.assert_allclose(dead_reckon(t, bridged, np.full(101, 30.0))[-1], ne[-1])
+
+
+def test_calibration_recovers_misalignment_and_scale():
+    t, v_b, yaw = _survey()
+    alpha, scale = 3.7, 1.021
+    truth = dead_reckon(t, v_b, yaw, misalignment_deg=alpha, scale=scale)
+    rng = np.random.default_rng(1)
+    reference = truth + rng.normal(0.0, 0.5, truth.shape)  # 0.5 m position noise
+    cal = calibrate_dvl(t, dead_reckon(t, v_b, yaw), reference)
+    # 40 windows of ~45 m with 0.7 m endpoint noise: sigma ~0.14 deg, ~0.002 in scale
+    assert cal.alpha == pytest.approx(alpha, abs=0.3)
+    assert cal.scale == pytest.approx(scale, abs=0.005)
+    assert cal.residual == pytest.approx(0.5 * np.sqrt(2) * np.sqrt(2), rel=0.3)
+
+
+def test_calibration_leaves_out_intervals_across_gaps():
+    t, v_b, yaw = _survey()
+    t = np.where(t >= 600, t + 5000.0, t)  # the logger stopped for 5000 s
+    truth = dead_reckon(t, v_b, yaw, misalignment_deg=-2.0, scale=0.99)
+    jump = truth.copy()
+    jump[t >= 5600] += 300.0  # the reference moved during the gap, the DVL did not see it
+    cal = calibrate_dvl(t, dead_reckon(t, v_b, yaw), jump)
+    assert cal.alpha == pytest.approx(-2.0, abs=1e-6)
+    assert cal.scale == pytest.approx(0.99, abs=1e-6)
+
+
+def _positions(t, ne, lat0=41.5, lon0=-70.7):
+    """lat, lon of north/east offsets, the inverse of local_ne (checked below)."""
+    from navfusion.earth import radii_of_curvature
+
+    R_N, R_E = radii_of_curvature(np.radians(lat0))
+    lat = lat0 + np.degrees(ne[:, 0] / R_N)
+    lon = lon0 + np.degrees(ne[:, 1] / (R_E * np.cos(np.radians(lat0))))
+    return pd.DataFrame({"t": t, "lat": lat, "lon": lon})
+
+
+def test_clock_offset_of_a_constructed_survey_hours_off():
+    t, v_b, yaw = _survey(n=800, dt=0.5)
+    ne = dead_reckon(t, v_b, yaw)
+    gnss = _positions(t, ne)
+    np.testing.assert_allclose(local_ne(gnss["lat"], gnss["lon"], 41.5, -70.7), ne, atol=1e-6)
+    shift = 8 * 3600 + 0.63
+    dvl = pd.DataFrame({"t": t - shift, "vx": v_b[:, 0], "vy": v_b[:, 1]})
+    found = estimate_clock_offset(dvl, gnss)
+    assert found.offset == pytest.approx(shift, abs=0.1)
+    assert found.correlation > 0.95
+    with pytest.raises(ValueError, match="too few"):
+        estimate_clock_offset(dvl.iloc[:5], gnss)
