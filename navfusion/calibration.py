@@ -233,3 +233,105 @@ def calibrate_dvl(
     k = np.sum(np.conj(zd[ok]) * zr[ok]) / np.sum(np.abs(zd[ok]) ** 2)
     residual = float(np.sqrt(np.mean(np.abs(zr[ok] - k * zd[ok]) ** 2)))
     return DvlCalibration(float(np.degrees(np.angle(k))), float(np.abs(k)), int(ok.sum()), residual)
+
+
+CALIBRATION_FILE = "dvl_calibration.toml"
+REFERENCES = ("gnss", "usbl", "navlog")
+
+
+def calibrate_mission(path, reference: str | None = None, window: float = 30.0) -> dict:
+    """Heading misalignment and scale of a mission's dvl against its position reference.
+
+    Dead reckons the mission's ``dvl`` with its ``attitude`` yaw (``dead_reckon``) at the dvl
+    epochs inside the reference's span, fits ``calibrate_dvl`` over the whole of it, checks
+    the clock (``estimate_clock_offset``) and writes ``MISSION/dvl_calibration.toml``:
+    ``[dvl] mounting = [0, 0, alpha]`` (the yaw of the DVL's axes in the body, the
+    convention of ``--mounting``), ``heading_offset = alpha`` and ``scale``. alpha rotates
+    the dead-reckoned track onto the reference. The mission's dvl stream is in body axes
+    already (the importer applied its mounting), so the calibration is applied on import:
+    when the heading comes from the DVL's own compass (a PD0 import) turning the DVL in the
+    body turns the body's yaw with it, so alpha is a compass correction,
+    ``--heading-offset ALPHA``; with a heading from another sensor it is the DVL's yaw
+    mounting, ``--mounting 0,0,ALPHA`` (added to any mounting it was imported with).
+
+    Parameters
+    ----------
+    path : str or Path
+        Mission folder with dvl, attitude and one of gnss, usbl, navlog.
+    reference : str, optional
+        The reference stream; default the first of gnss, usbl, navlog the mission has.
+    window : float
+        Displacement interval [s].
+
+    Returns
+    -------
+    dict
+        alpha_deg, scale, pairs, residual_m, clock_offset_s, reference, file.
+    """
+    from pathlib import Path
+
+    import tomli_w
+
+    from navfusion.errors import MissionError
+    from navfusion.io.mission import load_mission
+
+    path = Path(path)
+    mission = load_mission(path)
+    streams = mission.streams
+    for name in ("dvl", "attitude"):
+        if name not in streams:
+            raise MissionError(path, f"calibration needs a {name} stream")
+    choices = [reference] if reference else [r for r in REFERENCES if r in streams]
+    if reference and reference not in REFERENCES:
+        raise MissionError("--reference", f"expected one of {', '.join(REFERENCES)}")
+    if not choices or choices[0] not in streams:
+        raise MissionError(path, f"calibration needs a position stream ({', '.join(REFERENCES)})")
+    ref_name = choices[0]
+    ref = streams[ref_name].dropna(subset=["lat", "lon"])
+    dvl, att = streams["dvl"], streams["attitude"]
+    t = dvl["t"].to_numpy(float)
+    t_ref = ref["t"].to_numpy(float)
+    inside = (t >= t_ref[0]) & (t <= t_ref[-1])
+    if inside.sum() < 10:
+        raise MissionError(path, f"the dvl and {ref_name} streams hardly overlap in time")
+    t = t[inside]
+    v_b = dvl[["vx", "vy"]].to_numpy(float)[inside]
+    psi = np.radians(att["yaw"].to_numpy(float))
+    ta = att["t"].to_numpy(float)
+    yaw = np.degrees(np.arctan2(np.interp(t, ta, np.sin(psi)), np.interp(t, ta, np.cos(psi))))
+    ne_ref = local_ne(ref["lat"], ref["lon"], float(ref["lat"].iloc[0]), float(ref["lon"].iloc[0]))
+    ne = np.column_stack([np.interp(t, t_ref, ne_ref[:, k]) for k in range(2)])
+    try:
+        cal = calibrate_dvl(t, dead_reckon(t, v_b, yaw), ne, window=window)
+    except ValueError as exc:
+        raise MissionError(path, f"calibration failed: {exc}") from None
+    try:
+        clock = estimate_clock_offset(dvl, ref).offset
+    except ValueError:
+        clock = float("nan")
+    out = path / CALIBRATION_FILE
+    doc = {
+        "dvl": {
+            "mounting": [0.0, 0.0, round(cal.alpha, 4)],
+            "heading_offset": round(cal.alpha, 4),
+            "scale": round(cal.scale, 6),
+        },
+        "calibration": {
+            "reference": ref_name,
+            "method": "least squares of dead-reckoned vs reference displacements "
+            f"over {window:g} s (Kinsey & Whitcomb 2004 style)",
+            "pairs": cal.pairs,
+            "residual_m": round(cal.residual, 3),
+            "clock_offset_s": round(clock, 3) if np.isfinite(clock) else "not estimated",
+        },
+    }
+    out.write_text(tomli_w.dumps(doc))
+    return {
+        "alpha_deg": cal.alpha,
+        "scale": cal.scale,
+        "pairs": cal.pairs,
+        "residual_m": cal.residual,
+        "clock_offset_s": clock,
+        "reference": ref_name,
+        "file": out,
+    }

@@ -223,6 +223,9 @@ def import_pd0(
         str, typer.Option(help="auto, file, or the speed of sound in m/s to rescale to.")
     ] = "auto",
     time_offset: TimeOffsetOption = None,
+    heading_offset: Annotated[
+        float, typer.Option(help="Added to the instrument's compass heading, deg.")
+    ] = 0.0,
 ) -> None:
     """DVL bottom track, ADCP profiles, attitude, depth and in-file GNSS/navigation from a
     PD0 file."""
@@ -237,6 +240,7 @@ def import_pd0(
         facing=facing,
         sound_speed=_sound_speed(sound_speed),
         time_offsets=_time_offsets(time_offset),
+        heading_offset=heading_offset,
     )
     _write_import(imported, out)
 
@@ -324,6 +328,35 @@ def report(
     from navfusion.report import build_report
 
     console.print(f"report -> {build_report(run_or_out, out_html=out, mission=mission)}")
+
+
+@app.command()
+@_reports_errors
+def calibrate(
+    mission: Annotated[Path, typer.Argument(help="Mission folder with dvl, attitude, gnss.")],
+    reference: Annotated[
+        str | None, typer.Option(help="gnss, usbl or navlog (default: the first present).")
+    ] = None,
+) -> None:
+    """Estimate the DVL's heading misalignment and scale against GNSS, USBL or the navlog
+    and write them to MISSION/dvl_calibration.toml."""
+    from navfusion.calibration import calibrate_mission
+
+    r = calibrate_mission(mission, reference)
+    console.print(
+        f"{r['reference']}: misalignment {r['alpha_deg']:+.3f} deg, scale {r['scale']:.5f} "
+        f"({r['pairs']} displacement pairs, residual {r['residual_m']:.2f} m); clock "
+        f"{r['reference']} - dvl {r['clock_offset_s']:+.2f} s",
+        highlight=False,
+        markup=False,
+    )
+    console.print(
+        f"-> {r['file']}; apply by importing again with --heading-offset "
+        f"{r['alpha_deg']:.3f} (heading from the DVL's own compass) or --mounting "
+        f"0,0,{r['alpha_deg']:.3f} (heading from another sensor)",
+        highlight=False,
+        markup=False,
+    )
 
 
 @app.command()

@@ -188,6 +188,7 @@ def import_pd0(
     sound_speed: float | str | None = "auto",
     strict: bool = False,
     time_offsets: dict[str, float] | None = None,
+    heading_offset: float = 0.0,
 ) -> Imported:
     """A Teledyne RDI PD0 file -> dvl, adcp, attitude, depth, gnss and navlog streams
     (``pd0.pd0_import``), with what was decided from the data in the report's notes.
@@ -200,14 +201,17 @@ def import_pd0(
     its streams in body axes (the contract) and ``[dvl] mounting`` zero.
     ``facing`` ('auto', 'down', 'up') overrides the facing decided from the data,
     ``sound_speed`` ('auto', 'file' or m/s) the speed of sound, ``strict`` refuses any bad
-    ensemble, ``time_offsets`` ({stream: s}) is added to those streams' ``t``.
+    ensemble, ``time_offsets`` ({stream: s}) is added to those streams' ``t``,
+    ``heading_offset`` [deg] to the compass heading (``pd0.pd0_import``).
     """
     path = Path(path)
     if mounting is None:
         mounting = settings.dvl.mounting if settings is not None else (0.0, 0.0, 0.0)
     mounting = tuple(float(x) for x in mounting)
     pd0 = read_pd0(path, strict=strict)
-    result = pd0_import(pd0, mounting, facing=facing, sound_speed=sound_speed)
+    result = pd0_import(
+        pd0, mounting, facing=facing, sound_speed=sound_speed, heading_offset=heading_offset
+    )
     report = ImportReport(str(path), "PD0 ensemble", len(pd0) + len(pd0.skipped))
     if pd0.skipped:
         report.refused["input"] = dict(Counter(s.kind for s in pd0.skipped))

@@ -1111,6 +1111,7 @@ def pd0_import(
     mounting=(0.0, 0.0, 0.0),
     facing: str = "auto",
     sound_speed: float | str | None = "auto",
+    heading_offset: float = 0.0,
 ) -> Pd0Streams:
     """The mission streams of a PD0 file, with what was decided and left out.
 
@@ -1134,6 +1135,10 @@ def pd0_import(
     ``sound_speed``: 'auto' recomputes the speed of sound per ensemble where the instrument
     used a fixed one (``_sound_speed``), 'file' or None keeps the file's, a number [m/s]
     applies it; velocities and ranges scale with c / EC (Doppler shift and travel time).
+    ``heading_offset`` [deg] corrects the instrument's compass (declination, deviation,
+    the misalignment ``navfusion calibrate`` finds): it is added to the yaw of the
+    attitude and navlog streams; earth-coordinate velocities are still turned back to
+    the instrument's axes with the heading the instrument used.
     """
     t = pd0.time
     n = len(pd0)
@@ -1198,6 +1203,9 @@ def pd0_import(
          "altitude": altitude[down]}
     )  # fmt: skip
     attitude_b = body_attitude(pd0, mounting)
+    if heading_offset:
+        attitude_b[:, 2] = np.mod(attitude_b[:, 2] + heading_offset, 360.0)
+        notes.append(f"heading offset {heading_offset:+.3f} deg added to the compass heading")
     attitude = pd.DataFrame(
         {"t": t, "roll": attitude_b[:, 0], "pitch": attitude_b[:, 1], "yaw": attitude_b[:, 2]}
     )[good_time]
