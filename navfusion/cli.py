@@ -251,11 +251,11 @@ def import_nmea(
     file: Annotated[Path, typer.Argument(help="NMEA 0183 log.")],
     out: OutMission,
     datum: DatumOption = None,
-    date: Annotated[str | None, typer.Option(help="YYYY-MM-DD for logs without RMC.")] = None,
+    date: Annotated[str | None, typer.Option(help="YYYY-MM-DD for logs without RMC or ZDA.")] = None,
     gga_source: Annotated[str, typer.Option(help="GGA sentences are gnss or usbl.")] = "gnss",
     uere: Annotated[float | None, typer.Option(help="User range error [m] for HDOP.")] = None,
 ) -> None:
-    """GNSS (GGA, RMC) and USBL position fixes from an NMEA log."""
+    """GNSS, USBL, heading/attitude and INS navigation from an NMEA log."""
     import datetime as dt
 
     from navfusion.importers import import_nmea as run_import

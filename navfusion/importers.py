@@ -258,9 +258,10 @@ def import_nmea(
     uere: float | None = None,
     require_checksum: bool = True,
 ) -> Imported:
-    """An NMEA 0183 log -> gnss (GGA, RMC) and usbl ($PSIMSSB, or GGA with
-    ``gga_source='usbl'``) streams; see ``nmea.read_nmea``. Without ``datum`` or settings
-    the first fix is the datum. ``date`` dates the fixes of a log without RMC."""
+    """An NMEA 0183 log -> gnss (GGA, RMC, with VTG's course and speed), usbl ($PSIMSSB,
+    $PSONLLD, or GGA with ``gga_source='usbl'``), attitude (HDT, $PIXSE,ATITUD) and navlog
+    ($PIXSE,POSITI) streams; see ``nmea.read_nmea``. Without ``datum`` or settings the
+    first fix is the datum. ``date`` dates the fixes of a log without RMC or ZDA."""
     path = Path(path)
     nmea = read_nmea(
         path, date=date, gga_source=gga_source, uere=uere, require_checksum=require_checksum
@@ -273,13 +274,23 @@ def import_nmea(
             for reason, line in nmea.first_problem.items()
         ]
     streams = {
-        name: frame for name, frame in (("gnss", nmea.gnss), ("usbl", nmea.usbl)) if len(frame)
+        name: frame
+        for name, frame in (
+            ("gnss", nmea.gnss),
+            ("usbl", nmea.usbl),
+            ("attitude", nmea.attitude),
+            ("navlog", nmea.navlog),
+        )
+        if len(frame)
     }
     if not streams:
         counts = ", ".join(f"{r} {n}" for r, n in sorted(nmea.refused.items())) or "no sentences"
         raise MissionError(path, f"no usable GNSS or USBL fix ({counts})")
-    first = min((frame.iloc[0] for frame in streams.values()), key=lambda row: row["t"])
-    found = (first["lat"], first["lon"])
+    located = [streams[n] for n in ("gnss", "usbl", "navlog") if n in streams]
+    found = None
+    if located:
+        first = min((frame.iloc[0] for frame in located), key=lambda row: row["t"])
+        found = (first["lat"], first["lon"])
     return _finish(streams, _datum_settings(path, datum, settings, found), report)
 
 

@@ -6,6 +6,7 @@ import datetime as dt
 import math
 from functools import reduce
 
+import numpy as np
 import pytest
 
 from navfusion.errors import MissionError
@@ -29,7 +30,7 @@ SSB = sentence("PSIMSSB,000002.500,B01,A,,D,N,F,4807.10000,N,01131.20000,E,105.3
 SSB_NO_FIX = sentence("PSIMSSB,000003.500,B01,V,NRy,D,N,M,,,,,N,,")
 SSB_CARTESIAN = sentence("PSIMSSB,000004.500,B01,A,,C,H,F,12.5,-40.2,105.3,3.5,N,,")
 GGA_NO_FIX = sentence("GPGGA,000005.00,,,,,0,00,,,M,,M,,")
-VTG = sentence("GPVTG,054.7,T,034.4,M,005.5,N,010.2,K")
+GSA = sentence("GPGSA,A,3,04,05,,09,12,,,24,,,,,2.5,1.3,2.1")  # parsed, not used
 BAD_CHECKSUM = GGA_SAME_TIME[:-2] + "00"
 MIDNIGHT_1994_03_24 = 764467200.0  # Unix time of 1994-03-24 00:00 UTC
 
@@ -37,7 +38,7 @@ MIDNIGHT_1994_03_24 = 764467200.0  # Unix time of 1994-03-24 00:00 UTC
 @pytest.fixture
 def log(tmp_path):
     lines = [RMC, GGA_SAME_TIME, GGA_AFTER_MIDNIGHT, SSB, SSB_NO_FIX, SSB_CARTESIAN]
-    lines += [GGA_NO_FIX, VTG, BAD_CHECKSUM, "$GPGGA,12x519,48a7.038,N", "serial noise", ""]
+    lines += [GGA_NO_FIX, GSA, BAD_CHECKSUM, "$GPGGA,12x519,48a7.038,N", "serial noise", ""]
     path = tmp_path / "ship.nmea"
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -123,7 +124,7 @@ def test_import_nmea_takes_the_first_fix_as_datum_and_writes_a_mission(log, tmp_
 
 def test_import_nmea_without_any_fix_is_an_error(tmp_path):
     path = tmp_path / "empty.nmea"
-    path.write_text(VTG + "\n" + BAD_CHECKSUM + "\n")
+    path.write_text(GSA + "\n" + BAD_CHECKSUM + "\n")
     with pytest.raises(
         MissionError, match=r"no usable GNSS or USBL fix \(checksum 1, unsupported 1\)"
     ):
@@ -136,3 +137,74 @@ def test_parse_datum():
         parse_datum("41.5")
     with pytest.raises(MissionError, match="out of range"):
         parse_datum("95,10")
+
+
+# ------------------------------------------------- ZDA, HDT, VTG, PHINS, Sonardyne
+
+ZDA = sentence("GPZDA,235959.50,23,03,1994,00,00")
+GGA_LATE = sentence("GPGGA,235959.50,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,")
+VTG_FIX = sentence("GPVTG,054.7,T,034.4,M,005.5,N,010.2,K")
+GGA_NEXT_DAY = sentence("GPGGA,000000.50,4807.039,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,")
+HDT = sentence("HEHDT,116.581,T")
+ATITUD = sentence("PIXSE,ATITUD,-1.641,-0.490")
+POSITI = sentence("PIXSE,POSITI,53.10245714,8.83994382,-12.5")
+SPEED = sentence("PIXSE,SPEED_,1.000,0.000,0.000")
+TIME = sentence("PIXSE,TIME__,003356.016693")
+LLD = sentence("PSONLLD,133707.52,2401,A,51.3315406,-0.83563975,999.916,3.0,4.0,0.00,0.62,,,,")
+LLD_SHIP = sentence(
+    "PSONLLD,133707.59,Ship 1,A,51.3306281,-0.83499295,0.000,0.08,0.08,0.00,0.01,,,,"
+)
+
+
+def test_zda_dates_gga_without_a_date_option(tmp_path):
+    path = tmp_path / "zda.nmea"
+    path.write_text("\n".join([ZDA, GGA_LATE, VTG_FIX, GGA_NEXT_DAY]) + "\n")
+    nmea = read_nmea(path)
+    midnight = dt.datetime(1994, 3, 24, tzinfo=dt.UTC).timestamp()
+    np.testing.assert_allclose(nmea.gnss["t"], [midnight - 0.5, midnight + 0.5])
+    # VTG (no time of its own) belongs to the GGA before it: 5.5 kn = 2.8294 m/s
+    assert nmea.gnss["course"].iloc[0] == pytest.approx(54.7)
+    assert nmea.gnss["speed"].iloc[0] == pytest.approx(5.5 * 1852 / 3600)
+    assert np.isnan(nmea.gnss["speed"].iloc[1])
+
+
+def test_phins_heading_attitude_and_navigation(tmp_path):
+    path = tmp_path / "phins.nmea"
+    path.write_text("\n".join([TIME, HDT, ATITUD, POSITI, SPEED]) + "\n")
+    nmea = read_nmea(path, date=dt.date(2012, 6, 12))
+    t = dt.datetime(2012, 6, 12, tzinfo=dt.UTC).timestamp() + 3600 * 0 + 33 * 60 + 56.016693
+    att = nmea.attitude.iloc[0]
+    assert att["t"] == pytest.approx(t)
+    # PHINS: roll positive port up (= starboard down), pitch positive bow down
+    assert (att["roll"], att["pitch"], att["yaw"]) == pytest.approx((-1.641, 0.490, 116.581))
+    nav = nmea.navlog.iloc[0]
+    assert (nav["lat"], nav["lon"], nav["depth"]) == pytest.approx((53.10245714, 8.83994382, 12.5))
+    # 1 m/s east seen from a vehicle heading 116.581 deg (level): forward sin(116.581 deg)
+    # = cos(26.581 deg), starboard cos(116.581 deg); the small roll and pitch change them
+    # by less than the tolerances
+    assert nav["u"] == pytest.approx(np.cos(np.radians(116.581 - 90.0)), abs=2e-3)
+    assert nav["v"] == pytest.approx(-np.sin(np.radians(116.581 - 90.0)), abs=2e-2)
+
+
+def test_untimed_sentences_before_any_time_are_counted(tmp_path):
+    path = tmp_path / "untimed.nmea"
+    path.write_text("\n".join([HDT, ZDA, GGA_LATE]) + "\n")
+    nmea = read_nmea(path)
+    assert nmea.refused["no_time"] == 1
+    assert len(nmea.attitude) == 0
+
+
+def test_sonardyne_psonlld_is_a_usbl_fix(tmp_path):
+    path = tmp_path / "ranger.nmea"
+    path.write_text("\n".join([ZDA, LLD_SHIP, LLD]) + "\n")
+    nmea = read_nmea(path)
+    assert nmea.refused["vessel"] == 1
+    fix = nmea.usbl.iloc[0]
+    assert (fix["lat"], fix["lon"], fix["depth"]) == pytest.approx(
+        (51.3315406, -0.83563975, 999.916)
+    )
+    assert fix["sigma_h"] == pytest.approx(np.sqrt((9 + 16) / 2))
+    # the time of day of the fix on ZDA's date
+    assert fix["t"] == pytest.approx(
+        dt.datetime(1994, 3, 23, 13, 37, 7, 520000, tzinfo=dt.UTC).timestamp()
+    )

@@ -1,12 +1,17 @@
-"""NMEA 0183 logs: GNSS fixes (GGA, RMC) and USBL fixes (Kongsberg $PSIMSSB, GGA output).
+"""NMEA 0183 logs: GNSS fixes (GGA, RMC; VTG course and speed), USBL fixes (Kongsberg
+$PSIMSSB, Sonardyne $PSONLLD, GGA output), heading and attitude (HDT, iXblue PHINS
+$PIXSE,ATITUD) and an INS's own navigation (PHINS $PIXSE,POSITI / SPEED_).
 
 Sentences are parsed and checksum-verified with pynmea2. Nothing is dropped silently:
 every line that is not used is counted by reason (``checksum``, ``parse``, ``no_fix``,
-``no_date``, ``unsupported``, ``duplicate_time``, ...).
+``no_date``, ``no_time``, ``unsupported``, ``duplicate_time``, ...).
 
-Time: GGA and PSIMSSB carry only the time of day; the date comes from the RMC sentences of
-the log (the most recent one, the first one for lines before it) or from ``date``. A time of
-day that runs backwards by more than 12 h is taken as a crossing of midnight.
+Time: GGA, PSIMSSB and PSONLLD carry only the time of day; the date comes from the RMC or ZDA
+sentences of the log (the most recent one, the first one for lines before it) or from
+``date``. A time of day that runs backwards by more than 12 h is taken as a crossing of
+midnight. HDT, VTG and the PHINS sentences carry no time: they take the time of the latest
+timed sentence before them (GGA, RMC, ZDA, PSIMSSB, PSONLLD, $PIXSE,TIME__), so that one
+per such time is kept (the others are counted as duplicates).
 
 Horizontal sigma of a GGA fix: the horizontal position error variance is HDOP^2 times the
 range error variance (Groves 2nd ed., section 9.4.3, dilution of precision), shared by two
@@ -20,6 +25,7 @@ import datetime as dt
 import math
 from collections import Counter
 from dataclasses import dataclass, field
+from decimal import InvalidOperation
 from pathlib import Path
 
 import numpy as np
@@ -37,13 +43,16 @@ GGA_SOURCES = ("gnss", "usbl")
 
 @dataclass
 class NmeaStreams:
-    """gnss and usbl tables (contract columns) and the lines not used, by reason."""
+    """gnss, usbl, attitude and navlog tables (contract columns; gnss may add ``course``
+    [deg] and ``speed`` [m/s] from VTG) and the lines not used, by reason."""
 
     gnss: pd.DataFrame
     usbl: pd.DataFrame
     refused: Counter = field(default_factory=Counter)
     lines: int = 0
     first_problem: dict[str, int] = field(default_factory=dict)  # reason -> 1-based line
+    attitude: pd.DataFrame = field(default_factory=pd.DataFrame)
+    navlog: pd.DataFrame = field(default_factory=pd.DataFrame)
 
 
 @dataclass
@@ -57,6 +66,12 @@ class _Fix:
     stream: str = "gnss"
     date: dt.date | None = None
     rank: int = 0  # lower wins when two fixes of one stream share a time (GGA before RMC)
+    values: dict = field(default_factory=dict)  # untimed records: heading, roll, ...
+
+
+KNOTS = 1852.0 / 3600.0  # m/s per knot
+# Records without a time of their own: (stream, values) from a parsed sentence.
+UNTIMED = ("hdt", "atitud", "vtg", "positi", "speed")
 
 
 def _tod(stamp: dt.time | None) -> float | None:
@@ -122,6 +137,73 @@ def _rmc(msg: pynmea2.RMC, line: int) -> _Fix | str:
     return _Fix(line, tod, msg.latitude, msg.longitude, date=msg.datestamp, rank=1)
 
 
+def _time_of(text: str) -> float:
+    """hhmmss[.sss] -> seconds of the day."""
+    return int(text[0:2]) * 3600.0 + int(text[2:4]) * 60.0 + float(text[4:])
+
+
+def _psonlld(msg: pynmea2.NMEASentence, line: int) -> _Fix | str:
+    """Sonardyne Ranger 2 $PSONLLD: time, beacon, status A/V, latitude and longitude in
+    decimal degrees, depth [m], two horizontal error figures [m] (the error ellipse's axes),
+    ... sigma_h is the RMS of the two. The vessel's own position (beacon 'Ship ...') is
+    not a fix of the vehicle: ``vessel``."""
+    f = msg.data  # ['LLD', time, beacon, status, lat, lon, depth, e1, e2, ...]
+    if len(f) < 7:
+        return "parse"
+    if f[2].strip().lower().startswith("ship"):
+        return "vessel"
+    if f[3] != "A" or not f[4] or not f[5]:
+        return "no_fix"
+    errors = [float(x) for x in f[7:9] if x]
+    sigma = math.sqrt(sum(e * e for e in errors) / len(errors)) if errors else math.nan
+    depth = float(f[6]) if f[6] else math.nan
+    fix = _Fix(line, _time_of(f[1]), float(f[4]), float(f[5]), depth=depth, stream="usbl")
+    fix.sigma_h = sigma
+    fix.values = {"beacon": f[2].strip()}
+    return fix
+
+
+def _zda(msg: pynmea2.ZDA, line: int) -> _Fix | str:
+    tod = _tod(msg.timestamp)
+    if tod is None or not (msg.day and msg.month and msg.year):
+        return "parse"
+    day = dt.date(int(msg.year), int(msg.month), int(msg.day))
+    return _Fix(line, tod, math.nan, math.nan, stream="date", date=day)
+
+
+def _untimed(msg: pynmea2.NMEASentence) -> tuple[str, dict] | str | None:
+    """(stream, values) of HDT, VTG and the PHINS sentences; None for other sentences.
+
+    - HDT: true heading [deg].
+    - VTG: true course [deg] and speed over ground (knots -> m/s).
+    - $PIXSE,ATITUD,roll,pitch (iXblue PHINS standard): roll positive port up (starboard
+      down, as navfusion's); pitch positive bow down, so its sign is turned (navfusion:
+      bow up).
+    - $PIXSE,POSITI,lat,lon,altitude: the INS's position [deg, m].
+    - $PIXSE,SPEED_,east,north,up [m/s]: the INS's velocity.
+    """
+    if isinstance(msg, pynmea2.HDT):
+        if msg.heading in (None, ""):
+            return "no_fix"
+        return "hdt", {"yaw": float(msg.heading) % 360.0}
+    if isinstance(msg, pynmea2.VTG):
+        if msg.true_track in (None, "") or msg.spd_over_grnd_kts in (None, ""):
+            return "no_fix"
+        return "vtg", {
+            "course": float(msg.true_track),
+            "speed": float(msg.spd_over_grnd_kts) * KNOTS,
+        }
+    if getattr(msg, "manufacturer", "") == "IXS" and msg.data[:1] == ["E"]:
+        kind, f = msg.data[1], msg.data[2:]
+        if kind == "ATITUD":
+            return "atitud", {"roll": float(f[0]), "pitch": -float(f[1])}
+        if kind == "POSITI":
+            return "positi", {"lat": float(f[0]), "lon": float(f[1]), "alt": float(f[2])}
+        if kind == "SPEED_":
+            return "speed", {"ve": float(f[0]), "vn": float(f[1]), "vu": float(f[2])}
+    return None
+
+
 def _parse_line(text: str, require_checksum: bool) -> pynmea2.NMEASentence | str:
     """The parsed sentence, or the reason it is refused."""
     start = text.find("$")
@@ -137,6 +219,25 @@ def _parse_line(text: str, require_checksum: bool) -> pynmea2.NMEASentence | str
         return "no_checksum" if "missing" in str(exc) else "checksum"
     except (pynmea2.ParseError, ValueError, TypeError, AttributeError):
         return "parse"
+
+
+def _dispatch(msg, line: int, gga_source: str, uere: float | None):
+    """A _Fix, an untimed (stream, values) record, or the reason the sentence is refused."""
+    if isinstance(msg, pynmea2.GGA):
+        return _gga(msg, line, gga_source, uere)
+    if isinstance(msg, pynmea2.RMC):
+        return _rmc(msg, line)
+    if isinstance(msg, pynmea2.ZDA):
+        return _zda(msg, line)
+    manufacturer = getattr(msg, "manufacturer", "")
+    if manufacturer == "SIM" and msg.data[:1] == ["SSB"]:
+        return _psimssb(msg, line)
+    if manufacturer == "SON" and msg.data[:1] == ["LLD"]:
+        return _psonlld(msg, line)
+    if manufacturer == "IXS" and msg.data[:2] == ["E", "TIME__"]:
+        return _Fix(line, _time_of(msg.data[2]), math.nan, math.nan, stream="clock")
+    record = _untimed(msg)
+    return "unsupported" if record is None else record
 
 
 def read_nmea(
@@ -160,6 +261,7 @@ def read_nmea(
     first: dict[str, int] = {}
     fixes: list[_Fix] = []
     n_lines = 0
+    last_tod: float | None = None
 
     def refuse(reason: str, line: int) -> None:
         refused[reason] += 1
@@ -175,19 +277,21 @@ def read_nmea(
                     refuse(msg, n_lines)
                     continue
                 try:
-                    if isinstance(msg, pynmea2.GGA):
-                        fix = _gga(msg, n_lines, gga_source, uere)
-                    elif isinstance(msg, pynmea2.RMC):
-                        fix = _rmc(msg, n_lines)
-                    elif getattr(msg, "manufacturer", "") == "SIM" and msg.data[:1] == ["SSB"]:
-                        fix = _psimssb(msg, n_lines)
-                    else:
-                        fix = "unsupported"
-                except (ValueError, TypeError, IndexError, AttributeError):
+                    fix = _dispatch(msg, n_lines, gga_source, uere)
+                    if isinstance(fix, tuple):  # an untimed record
+                        if last_tod is None:
+                            fix = "no_time"
+                        else:
+                            stream, values = fix
+                            fix = _Fix(n_lines, last_tod, math.nan, math.nan, stream=stream)
+                            fix.values = values
+                except (ValueError, TypeError, IndexError, AttributeError, InvalidOperation):
                     fix = "parse"
                 if isinstance(fix, str):
                     refuse(fix, n_lines)
                 else:
+                    if fix.stream not in UNTIMED:
+                        last_tod = fix.tod
                     fixes.append(fix)
     except OSError as exc:
         raise MissionError(path, f"cannot read: {exc.strerror}") from exc
@@ -199,7 +303,69 @@ def read_nmea(
         frames[stream], duplicates = _table(mine, stream)
         if duplicates:
             refused[f"{stream}_duplicate_time"] += duplicates
-    return NmeaStreams(frames["gnss"], frames["usbl"], refused, n_lines, first)
+    untimed = {name: _records(fixes, name, refused) for name in UNTIMED}
+    gnss = frames["gnss"]
+    if len(untimed["vtg"]) and len(gnss):
+        gnss = gnss.merge(untimed["vtg"][["t", "course", "speed"]], on="t", how="left")
+    attitude = _attitude(untimed["hdt"], untimed["atitud"])
+    navlog = _navlog(untimed["positi"], untimed["speed"], attitude)
+    return NmeaStreams(gnss, frames["usbl"], refused, n_lines, first, attitude, navlog)
+
+
+def _records(fixes: list[_Fix], stream: str, refused: Counter) -> pd.DataFrame:
+    """Table (t, values...) of one kind of untimed record, one per time (the last)."""
+    mine = [f for f in fixes if f.stream == stream]
+    if not mine:
+        return pd.DataFrame({"t": pd.Series(dtype=float)})
+    frame = pd.DataFrame([{"t": _unix(f), **f.values} for f in mine])
+    kept = frame.drop_duplicates("t", keep="last").reset_index(drop=True)
+    if len(frame) > len(kept):
+        refused[f"{stream}_duplicate_time"] += len(frame) - len(kept)
+    return kept
+
+
+def _unix(f: _Fix) -> float:
+    midnight = dt.datetime(f.date.year, f.date.month, f.date.day, tzinfo=dt.UTC).timestamp()
+    return midnight + f.tod
+
+
+def _attitude(hdt: pd.DataFrame, atitud: pd.DataFrame) -> pd.DataFrame:
+    """attitude rows at the HDT times: yaw from HDT, roll and pitch from the ATITUD of the
+    same time (empty without one)."""
+    if not len(hdt):
+        return pd.DataFrame({c: pd.Series(dtype=float) for c in ("t", "roll", "pitch", "yaw")})
+    frame = hdt[["t", "yaw"]]
+    if len(atitud):
+        frame = frame.merge(atitud[["t", "roll", "pitch"]], on="t", how="left")
+    else:
+        frame = frame.assign(roll=np.nan, pitch=np.nan)
+    return frame[["t", "roll", "pitch", "yaw"]].sort_values("t").reset_index(drop=True)
+
+
+def _navlog(positi: pd.DataFrame, speed: pd.DataFrame, attitude: pd.DataFrame) -> pd.DataFrame:
+    """navlog rows at the POSITI times: depth = -altitude, the attitude of the same time,
+    and the body velocity u, v, w = C_bn^T (north, east, -up) of SPEED_ (ZYX Euler
+    angles, Groves eq. 2.22); empty where a part is missing."""
+    if not len(positi):
+        return pd.DataFrame()
+    frame = positi.merge(attitude, on="t", how="left")
+    if len(speed):
+        frame = frame.merge(speed, on="t", how="left")
+    else:
+        frame = frame.assign(ve=np.nan, vn=np.nan, vu=np.nan)
+    from navfusion.rotation import euler_to_dcm
+
+    uvw = np.full((len(frame), 3), np.nan)
+    for i, row in enumerate(frame.itertuples()):
+        angles = np.radians([row.roll, row.pitch, row.yaw])
+        if np.isfinite(angles).all():
+            uvw[i] = euler_to_dcm(*angles).T @ np.array([row.vn, row.ve, -row.vu])
+    out = pd.DataFrame(
+        {"t": frame["t"], "lat": frame["lat"], "lon": frame["lon"], "depth": -frame["alt"],
+         "roll": frame["roll"], "pitch": frame["pitch"], "yaw": frame["yaw"],
+         "u": uvw[:, 0], "v": uvw[:, 1], "w": uvw[:, 2]}
+    )  # fmt: skip
+    return out.sort_values("t").reset_index(drop=True)
 
 
 def _date_fixes(fixes: list[_Fix], date: dt.date | None, path: Path) -> None:
@@ -208,7 +374,7 @@ def _date_fixes(fixes: list[_Fix], date: dt.date | None, path: Path) -> None:
     if fixes and first_date is None:
         raise MissionError(
             path,
-            "no RMC sentence gives the date of the fixes; give it with --date YYYY-MM-DD",
+            "no RMC or ZDA sentence gives the date of the fixes; give it with --date YYYY-MM-DD",
             row=fixes[0].line,
         )
     current, previous_tod = first_date, None
