@@ -251,7 +251,7 @@ def import_nmea(
     file: Annotated[Path, typer.Argument(help="NMEA 0183 log.")],
     out: OutMission,
     datum: DatumOption = None,
-    date: Annotated[str | None, typer.Option(help="YYYY-MM-DD for logs without RMC or ZDA.")] = None,
+    date: Annotated[str | None, typer.Option(help="YYYY-MM-DD, logs without RMC or ZDA.")] = None,
     gga_source: Annotated[str, typer.Option(help="GGA sentences are gnss or usbl.")] = "gnss",
     uere: Annotated[float | None, typer.Option(help="User range error [m] for HDOP.")] = None,
 ) -> None:
