@@ -294,6 +294,35 @@ def import_csv(
     _write_import(imported, out)
 
 
+@import_app.command("rosbag")
+@_reports_errors
+def import_rosbag(
+    bag: Annotated[Path, typer.Argument(help="ROS 1 .bag file or ROS 2 bag folder.")],
+    out: OutMission,
+    datum: DatumOption = None,
+    topics: Annotated[
+        Path | None, typer.Option(help="Topic map TOML: [topics] '/topic' = 'stream'.")
+    ] = None,
+    water_density: Annotated[
+        float, typer.Option(help="Water density [kg/m^3] for depth from pressure.")
+    ] = 1025.0,
+    time_offset: TimeOffsetOption = None,
+) -> None:
+    """IMU, attitude, depth, GNSS, DVL twist and odometry from a ROS bag."""
+    from navfusion.importers import import_rosbag as run_import
+    from navfusion.importers import parse_datum
+
+    imported = run_import(
+        bag,
+        parse_datum(datum) if datum else None,
+        settings=_existing_settings(out),
+        topic_map=topics,
+        water_density=water_density,
+        time_offsets=_time_offsets(time_offset),
+    )
+    _write_import(imported, out)
+
+
 @app.command()
 @_reports_errors
 def export(

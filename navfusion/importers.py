@@ -321,6 +321,39 @@ def import_csv(
     return _finish({mapping.stream: frame}, _datum_settings(path, datum, settings, found), report)
 
 
+def import_rosbag(
+    path: str | Path,
+    datum: Sequence[float] | None = None,
+    *,
+    settings: MissionSettings | None = None,
+    topic_map: str | Path | dict | None = None,
+    water_density: float = 1025.0,
+    time_offsets: dict[str, float] | None = None,
+) -> Imported:
+    """A ROS 1 or ROS 2 bag -> imu, attitude, depth, gnss, dvl and navlog streams
+    (``rosbag.read_rosbag``: by message type, or by the topic map's [topics]). Without
+    ``datum`` or settings the first NavSatFix is the datum; Odometry needs one."""
+    from navfusion.io.rosbag import load_topic_map, read_rosbag
+
+    path = Path(path)
+    topics = topic_map if isinstance(topic_map, dict) else load_topic_map(topic_map)
+    origin = tuple(datum) if datum is not None else None
+    if origin is None and settings is not None and settings.datum is not None:
+        origin = (settings.datum.lat, settings.datum.lon)
+    bag = read_rosbag(path, topics, origin, water_density)
+    report = ImportReport(str(path), "ROS message", bag.messages)
+    report.refused.update(bag.refused)
+    report.notes += [f"topic {t} -> {s}" for t, s in sorted(bag.topics.items())]
+    report.notes.append("frames: body FLU -> FRD, world ENU -> NED (docs/instruments.md)")
+    if not bag.streams:
+        raise MissionError(path, "no message of a type navfusion reads (see docs/instruments.md)")
+    streams = shift_streams(bag.streams, time_offsets or {}, report)
+    found = None
+    if "gnss" in streams:
+        found = (float(streams["gnss"]["lat"].iloc[0]), float(streams["gnss"]["lon"].iloc[0]))
+    return _finish(streams, _datum_settings(path, datum, settings, found), report)
+
+
 def write_imported(imported: Imported, out: str | Path, format: str = "csv") -> Path:
     """Write an import into mission folder ``out``, next to the streams already there.
 
