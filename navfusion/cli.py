@@ -283,13 +283,20 @@ def import_csv(
     mapping: Annotated[Path, typer.Option(help="Column-mapping TOML (docs/instruments.md).")],
     out: OutMission,
     datum: DatumOption = None,
+    timezone: Annotated[
+        str | None, typer.Option(help="Zone of ISO 8601 times without one: UTC, +02:00, ...")
+    ] = None,
 ) -> None:
     """One contract stream from a CSV log, through a column-mapping file."""
     from navfusion.importers import import_csv as run_import
     from navfusion.importers import parse_datum
 
     imported = run_import(
-        file, mapping, parse_datum(datum) if datum else None, settings=_existing_settings(out)
+        file,
+        mapping,
+        parse_datum(datum) if datum else None,
+        settings=_existing_settings(out),
+        timezone=timezone,
     )
     _write_import(imported, out)
 

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from navfusion.errors import MissionError
-from navfusion.io.csv_import import CsvMapping, load_mapping, read_mapped_csv
+from navfusion.io.csv_import import CsvMapping, load_mapping, parse_timezone, read_mapped_csv
 from navfusion.io.mission import SETTINGS_FILE, Mission, load_mission, save_mission
 from navfusion.io.nmea import read_nmea
 from navfusion.io.pd0 import pd0_import, read_pd0
@@ -300,13 +300,18 @@ def import_csv(
     datum: Sequence[float] | None = None,
     *,
     settings: MissionSettings | None = None,
+    timezone: str | None = None,
 ) -> Imported:
     """A CSV log -> the one stream its column-mapping file names (``csv_import``).
 
-    Without ``datum`` or settings the first row with a position (lat, lon) is the datum."""
+    Without ``datum`` or settings the first row with a position (lat, lon) is the datum.
+    ``timezone`` (overriding the mapping's) reads ISO 8601 times written without a zone."""
     path = Path(path)
     if not isinstance(mapping, CsvMapping):
         mapping = load_mapping(mapping)
+    if timezone is not None:
+        parse_timezone(timezone)
+        mapping = mapping.model_copy(update={"timezone": timezone})
     frame = read_mapped_csv(path, mapping)
     report = ImportReport(str(path), "CSV row", len(frame))
     bad_time = ~np.isfinite(frame["t"].to_numpy(float))

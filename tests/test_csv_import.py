@@ -177,3 +177,42 @@ def test_axes_matrix_is_a_proper_rotation_for_right_handed_codes():
         "FLU", {"F": (0, 1), "B": (0, -1), "R": (1, 1), "L": (1, -1), "D": (2, 1), "U": (2, -1)}
     )
     np.testing.assert_array_equal(flu @ [1.0, 2.0, 3.0], [1.0, -2.0, -3.0])
+
+
+def _iso_files(tmp_path, stamp: str, timezone_line: str = ""):
+    csv = write(tmp_path, "depth.csv", f"time,z\n{stamp},12.5\n")
+    mapping = write(
+        tmp_path,
+        "depth.toml",
+        f"""
+stream = "depth"
+{timezone_line}
+[columns]
+t = {{ column = "time", units = "iso8601" }}
+depth = {{ column = "z", units = "m" }}
+""",
+    )
+    return csv, mapping
+
+
+def test_naive_iso_times_need_a_time_zone(tmp_path):
+    csv, mapping = _iso_files(tmp_path, "2024-05-17T12:30:15.5")
+    with pytest.raises(MissionError, match=r"without a time zone.*--timezone"):
+        import_csv(csv, mapping, datum=(0.0, 0.0))
+    # 12:30:15.5 at +02:00 is 10:30:15.5 UTC (1715949015.5 - 7200 s)
+    at_plus_two = import_csv(csv, mapping, datum=(0.0, 0.0), timezone="+02:00")
+    assert at_plus_two.mission.streams["depth"]["t"].iloc[0] == pytest.approx(1715941815.5)
+    # Europe/Oslo keeps summer time (+02:00) in May
+    oslo = import_csv(csv, mapping, datum=(0.0, 0.0), timezone="Europe/Oslo")
+    assert oslo.mission.streams["depth"]["t"].iloc[0] == pytest.approx(1715941815.5)
+    with pytest.raises(MissionError, match="unknown time zone"):
+        import_csv(csv, mapping, datum=(0.0, 0.0), timezone="Mars/Olympus")
+
+
+def test_time_zone_in_the_mapping_and_explicit_offsets(tmp_path):
+    csv, mapping = _iso_files(tmp_path, "2024-05-17T12:30:15.5", 'timezone = "UTC"')
+    utc = import_csv(csv, mapping, datum=(0.0, 0.0))
+    assert utc.mission.streams["depth"]["t"].iloc[0] == pytest.approx(1715949015.5)
+    csv, mapping = _iso_files(tmp_path, "2024-05-17T12:30:15.5-03:00")
+    offset = import_csv(csv, mapping, datum=(0.0, 0.0))
+    assert offset.mission.streams["depth"]["t"].iloc[0] == pytest.approx(1715949015.5 + 10800)

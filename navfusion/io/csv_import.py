@@ -5,6 +5,7 @@
     skip_rows = 0             # optional: lines before the header row
     frame = "FLU"             # optional: axes of the file's body vectors, default "FRD"
     nav_frame = "ENU"         # optional: axes of its NED vectors (truth), default "NED"
+    timezone = "UTC"          # optional: zone of ISO 8601 times written without one
 
     [columns]
     t = { column = "Timestamp", units = "s" }          # s, ms, us, ns or iso8601
@@ -18,6 +19,10 @@ optionally ``scale`` and ``offset`` (applied in file units, before the unit conv
 Values are converted to the contract's units (SI; degrees for angles). A frame is three
 letters giving the direction of the file's x, y, z axes: F/B, R/L (starboard/port), D/U
 for body vectors, N/S, E/W, D/U for navigation vectors.
+
+ISO 8601 times must say their zone (``Z``, ``+01:00``): a time without one is an error
+unless ``timezone`` (an IANA name such as ``Europe/Oslo``, ``UTC``, or a fixed offset such
+as ``+02:00``) says how to read it (``--timezone`` on the command line).
 """
 
 from __future__ import annotations
@@ -111,6 +116,7 @@ class CsvMapping(BaseModel):
     skip_rows: int = 0
     frame: str = "FRD"
     nav_frame: str = "NED"
+    timezone: str | None = None
     columns: dict[str, ColumnMap]
 
 
@@ -215,10 +221,54 @@ def _numeric(text: pd.Series, file: Path, column: str) -> np.ndarray:
     return values.to_numpy(float)
 
 
-def _time(text: pd.Series, units: str, file: Path, column: str) -> np.ndarray:
+_ZONED = r"(?:Z|[+-]\d{2}(?::?\d{2})?)$"
+
+
+def parse_timezone(text: str, where: str | Path = "--timezone"):
+    """An IANA zone name ('Europe/Oslo', 'UTC') or a fixed offset ('+02:00', '-0330') as a
+    tzinfo; anything else is a MissionError naming ``where``."""
+    import datetime as dt
+    import re
+    import zoneinfo
+
+    match = re.fullmatch(r"([+-])(\d{2}):?(\d{2})?", text.strip())
+    if match:
+        sign = 1 if match.group(1) == "+" else -1
+        minutes = int(match.group(2)) * 60 + int(match.group(3) or 0)
+        return dt.timezone(sign * dt.timedelta(minutes=minutes))
+    try:
+        return zoneinfo.ZoneInfo(text.strip())
+    except (zoneinfo.ZoneInfoNotFoundError, ValueError):
+        raise MissionError(
+            where, f"unknown time zone {text!r}: an IANA name (UTC, Europe/Oslo) or +HH:MM"
+        ) from None
+
+
+def _time(
+    text: pd.Series, units: str, file: Path, column: str, timezone: str | None = None
+) -> np.ndarray:
     if units != "iso8601":
         return _numeric(text, file, column) * TIME_UNITS[units]
-    stamps = pd.to_datetime(text.str.strip(), errors="coerce", utc=True, format="ISO8601")
+    cells = text.str.strip()
+    naive = ~cells.str.contains(_ZONED, regex=True)
+    if naive.any() and timezone is None:
+        row = int(np.flatnonzero(naive.to_numpy())[0])
+        raise MissionError(
+            file,
+            f"ISO 8601 time without a time zone: {text.iloc[row]!r}; write it with Z or an "
+            "offset, or say how to read it with timezone in the mapping (or --timezone)",
+            row=row + 1,
+            column=column,
+        )
+    stamps = pd.Series(pd.NaT, index=cells.index, dtype="datetime64[ns, UTC]")
+    if (~naive).any():
+        stamps[~naive] = pd.to_datetime(cells[~naive], errors="coerce", utc=True, format="ISO8601")
+    if naive.any():
+        zone = parse_timezone(timezone, file)
+        local = pd.to_datetime(cells[naive], errors="coerce", format="ISO8601")
+        stamps[naive] = local.dt.tz_localize(
+            zone, ambiguous="NaT", nonexistent="NaT"
+        ).dt.tz_convert("UTC")
     bad = stamps.isna().to_numpy()
     if bad.any():
         row = int(np.flatnonzero(bad)[0])
@@ -256,7 +306,9 @@ def read_mapped_csv(path: str | Path, mapping: CsvMapping) -> pd.DataFrame:
             continue
         if entry.column is not None:
             if quantity_of(name) == "time":
-                seconds = _time(raw[entry.column], entry.units or "s", path, label)
+                seconds = _time(
+                    raw[entry.column], entry.units or "s", path, label, mapping.timezone
+                )
                 out[name] = seconds * entry.scale + entry.offset
                 continue
             values = _numeric(raw[entry.column], path, label)
