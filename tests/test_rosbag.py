@@ -190,5 +190,14 @@ def test_two_topics_for_one_stream_name_both(tmp_path):
             writer.write(conn, T0 * 10**9, ts.serialize_cdr(msgs[0][2], msgs[0][1]))
     with pytest.raises(MissionError, match=r"dvl: /dvl/a, /dvl/b"):
         import_rosbag(path, datum=(0.0, 0.0))
+    # both missing inputs in one message: the topic choice and the odometry's datum
+    both = tmp_path / "both"
+    odom = [m for m in _messages(ts, ros1=False) if m[0] == "/odom"][0]
+    with Writer(both, version=9) as writer:
+        for topic, (_, msgtype, msg) in (("/dvl/a", msgs[0]), ("/dvl/b", msgs[0]), ("/odom", odom)):
+            conn = writer.add_connection(topic, msgtype, typestore=ts)
+            writer.write(conn, T0 * 10**9, ts.serialize_cdr(msg, msgtype))
+    with pytest.raises(MissionError, match=r"dvl: /dvl/a, /dvl/b.*--datum LAT,LON"):
+        import_rosbag(both)
     picked = import_rosbag(path, datum=(0.0, 0.0), topic_map={"/dvl/b": "skip"})
     assert len(picked.mission.streams["dvl"]) == 1

@@ -107,9 +107,9 @@ def load_topic_map(path: str | Path | None) -> dict[str, str]:
     return dict(topics)
 
 
-def _choose_topics(connections, topic_map: dict[str, str], file: Path) -> dict[str, str]:
-    """topic -> stream for the bag's connections; two topics for one stream without a
-    topic map is an error listing all such clashes at once."""
+def _choose_topics(connections, topic_map: dict[str, str]) -> tuple[dict[str, str], str | None]:
+    """topic -> stream for the bag's connections, and what is wrong: two topics for one
+    stream without a topic map (every such clash listed), else None."""
     chosen: dict[str, str] = {}
     by_stream: dict[str, list[str]] = {}
     for c in connections:
@@ -122,12 +122,11 @@ def _choose_topics(connections, topic_map: dict[str, str], file: Path) -> dict[s
     clashes = {s: sorted(set(t)) for s, t in by_stream.items() if len(set(t)) > 1}
     if clashes:
         listed = "; ".join(f"{s}: {', '.join(t)}" for s, t in sorted(clashes.items()))
-        raise MissionError(
-            file,
+        return chosen, (
             f"several topics give one stream ({listed}); say which with a topic map "
-            "(--topics FILE, [topics] '/topic' = 'stream' or 'skip')",
+            "(--topics FILE, [topics] '/topic' = 'stream' or 'skip')"
         )
-    return chosen
+    return chosen, None
 
 
 def read_rosbag(
@@ -182,15 +181,17 @@ def read_rosbag(
     except Exception as exc:  # rosbags raises its own types for unreadable bags
         raise MissionError(path, f"not a readable ROS bag: {exc}") from None
     try:
-        topics = _choose_topics(reader.connections, topic_map or {}, path)
+        topics, clash = _choose_topics(reader.connections, topic_map or {})
         conns = [c for c in reader.connections if c.topic in topics]
         odometry = [c.topic for c in conns if topics[c.topic] == "navlog"]
+        problems = [clash] if clash else []
         if odometry and datum is None:
-            raise MissionError(
-                path,
+            problems.append(
                 f"nav_msgs/Odometry ({', '.join(odometry)}) is in local metres: give "
-                "--datum LAT,LON of its origin",
+                "--datum LAT,LON of its origin"
             )
+        if problems:  # every missing input at once
+            raise MissionError(path, "; and ".join(problems))
         for conn, stamp_ns, raw in reader.messages(connections=conns):
             n += 1
             msg = reader.deserialize(raw, conn.msgtype)
