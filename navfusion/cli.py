@@ -92,13 +92,17 @@ def process(
         int | None,
         typer.Option(min=1, help="Threads for the smoother's replay (default: one per CPU)."),
     ] = None,
+    time_offset: Annotated[
+        list[str] | None,
+        typer.Option("--time-offset", help="STREAM=SECONDS added to that stream's t (repeat)."),
+    ] = None,
 ) -> None:
     """Run the navigation filter over a mission and write solution.csv and metrics.json."""
     from navfusion.pipeline import process as run_process
 
     solution = run_process(
-        mission, filter=filter, smooth=smooth, rate_hz=rate, progress=True, debug=debug,
-        threads=threads,
+        _shifted_mission(mission, time_offset), filter=filter, smooth=smooth, rate_hz=rate,
+        progress=True, debug=debug, threads=threads,
     )  # fmt: skip
     solution.write(out, format=format)
     m = solution.metrics
@@ -112,6 +116,25 @@ def process(
                 f"  {name}: final {acc['final_pct_dt']:.3f} %DT, "
                 f"peak {acc['peak_pct_dt']:.3f} %DT over {acc['distance_m']:.0f} m"
             )
+
+
+def _shifted_mission(mission: Path, items):
+    """The mission folder itself, or the mission with --time-offset applied (in memory)."""
+    if not items:
+        return mission
+    from navfusion.importers import parse_time_offsets
+    from navfusion.io import load_mission
+    from navfusion.io.mission import Mission
+
+    offsets = parse_time_offsets(items)
+    loaded = load_mission(mission)
+    missing = sorted(set(offsets) - set(loaded.streams))
+    if missing:
+        raise MissionError("--time-offset", f"the mission has no stream {', '.join(missing)}")
+    streams = dict(loaded.streams)
+    for name, seconds in offsets.items():
+        streams[name] = streams[name].assign(t=streams[name]["t"] + seconds)
+    return Mission(loaded.settings, streams, loaded.path)
 
 
 @app.command()

@@ -45,3 +45,24 @@ def test_calibrate_without_a_reference_is_one_clear_error(tmp_path):
     result = runner.invoke(app, ["calibrate", str(out)])
     assert result.exit_code == 2
     assert "position stream" in result.output
+
+
+def test_process_time_offset_moves_a_stream(tmp_path):
+    import json
+
+    if not RIVERPRO.is_file():
+        pytest.skip("../shared/data/mhkit-dolfyn/RiverPro_test01.PD0 not found")
+    mission = tmp_path / "m"
+    imported = runner.invoke(app, ["import", "pd0", str(RIVERPRO), "--out", str(mission)])
+    assert imported.exit_code == 0
+    base = ["process", str(mission), "--filter", "dvl-ahrs", "--out"]
+    bad = runner.invoke(app, [*base, str(tmp_path / "x"), "--time-offset", "imu=1"])
+    assert bad.exit_code == 2 and "no stream imu" in bad.output
+    out = tmp_path / "shifted"
+    result = runner.invoke(app, [*base, str(out), "--time-offset", "gnss=3600"])
+    assert result.exit_code == 0, result.output
+    metrics = json.loads((out / "metrics.json").read_text())
+    # the fixes moved an hour past the DVL's span: the filter fuses none of them
+    assert metrics["mission"] == str(mission.resolve())
+    gnss = metrics["streams"]["gnss"]
+    assert gnss["used"] == 0 and gnss["outside_span"] == gnss["rows"] == 922
