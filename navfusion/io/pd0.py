@@ -13,6 +13,12 @@ Raw fields keep the file's units (cm, mm/s, hundredths of degrees, ...), so that
 compared with other decoders; the properties give SI values with invalid data as NaN:
 velocities of -32768 mm/s and bottom-track ranges of zero.
 
+Vendor blocks are kept as bytes (``Pd0.blocks``) and decoded where they hold positions: the
+navigation block 0x2000 (VmDas, REMUS; ``navigation_positions``) and WinRiver's GGA
+(0x2022, 0x2101; ``gnss_fixes``). ``pd0_import`` turns a file into mission streams and says
+what it decided from the data (``decide_facing``, ``_sound_speed``) and which data types it
+left undecoded (``undecoded_types``).
+
 Frames (RDI, "ADCP Coordinate Transformation", P/N 951-6079-00): beam velocities are
 positive toward the transducer. Instrument axes X, Y, Z: X from beam 1 toward beam 2, Y
 toward beam 3, Z along the instrument axis from the transducer face into the housing (up for
