@@ -11,7 +11,8 @@ WinRiver files' vendor blocks; the REMUS 600's own aided navigation, block 0x200
    (``calibration.dead_reckon``); heading misalignment and scale estimated by least squares
    on the first half (``calibration.calibrate_dvl``, Kinsey & Whitcomb 2004 style) and
    applied to the second half, where the drift is measured from the reference position at
-   the half: final horizontal error / distance travelled (%DT), before and after;
+   the half: final horizontal error / distance travelled (%DT), before and after (and,
+   for comparison, after a calibration fitted on the whole track);
 4. for the REMUS, the drift per 2 km segment (each restarted on the reference, none
    spanning a gap in the file), with the first half's calibration, and the number of
    jumps of its navigation (position resets from its acoustic or GPS fixes) in each.
@@ -70,7 +71,12 @@ def evaluate(streams: dict, reference: str) -> dict:
     cal = calibrate_dvl(t[first], dr_first, ne[first] - ne[0])
     before, distance = _drift(t[second], v_b[second], yaw[second], ne[second])
     after, _ = _drift(t[second], v_b[second], yaw[second], ne[second], cal.alpha, cal.scale)
+    # the best a constant alpha and s could do: fitted on the whole track
+    whole = calibrate_dvl(t, dead_reckon(t, v_b, yaw), ne - ne[0])
+    best, _ = _drift(t[second], v_b[second], yaw[second], ne[second], whole.alpha, whole.scale)
     return {
+        "whole_alpha_deg": whole.alpha,
+        "whole_fit_pct_dt": 100.0 * best / distance,
         "alpha_deg": cal.alpha,
         "scale": cal.scale,
         "distance_m": distance,
@@ -119,7 +125,7 @@ def main() -> int:
         print(f"no real data at {DATA}", file=sys.stderr)
         return 1
     print("file | clock: instrument - GPS (tags) | gnss - dvl (speeds) | alpha | scale | "
-          "distance | %DT before | %DT after")  # fmt: skip
+          "distance | %DT before | %DT after | whole-file alpha, %DT")  # fmt: skip
     for name in GPS_FILES:
         path = folder / name
         streams = import_pd0(path).mission.streams
@@ -130,7 +136,8 @@ def main() -> int:
         print(
             f"{name} | {tags:+.2f} s | {clock.offset:+.2f} s (r {clock.correlation:.2f}) | "
             f"{r['alpha_deg']:+.2f} deg | {r['scale']:.4f} | {r['distance_m']:.0f} m | "
-            f"{r['before_pct_dt']:.2f} | {r['after_pct_dt']:.2f}"
+            f"{r['before_pct_dt']:.2f} | {r['after_pct_dt']:.2f} | "
+            f"{r['whole_alpha_deg']:+.2f} deg, {r['whole_fit_pct_dt']:.2f}"
         )
     remus = DATA / "ooi-mi-dataset" / "remus600" / "adcp.adc"
     if remus.is_file():

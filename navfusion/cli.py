@@ -277,6 +277,7 @@ def import_nmea(
     date: Annotated[str | None, typer.Option(help="YYYY-MM-DD, logs without RMC or ZDA.")] = None,
     gga_source: Annotated[str, typer.Option(help="GGA sentences are gnss or usbl.")] = "gnss",
     uere: Annotated[float | None, typer.Option(help="User range error [m] for HDOP.")] = None,
+    time_offset: TimeOffsetOption = None,
 ) -> None:
     """GNSS, USBL, heading/attitude and INS navigation from an NMEA log."""
     import datetime as dt
@@ -295,6 +296,7 @@ def import_nmea(
         date=day,
         gga_source=gga_source,
         uere=uere,
+        time_offsets=_time_offsets(time_offset),
     )
     _write_import(imported, out)
 
@@ -309,6 +311,7 @@ def import_csv(
     timezone: Annotated[
         str | None, typer.Option(help="Zone of ISO 8601 times without one: UTC, +02:00, ...")
     ] = None,
+    time_offset: TimeOffsetOption = None,
 ) -> None:
     """One contract stream from a CSV log, through a column-mapping file."""
     from navfusion.importers import import_csv as run_import
@@ -320,6 +323,7 @@ def import_csv(
         parse_datum(datum) if datum else None,
         settings=_existing_settings(out),
         timezone=timezone,
+        time_offsets=_time_offsets(time_offset),
     )
     _write_import(imported, out)
 

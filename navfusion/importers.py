@@ -257,11 +257,13 @@ def import_nmea(
     gga_source: str = "gnss",
     uere: float | None = None,
     require_checksum: bool = True,
+    time_offsets: dict[str, float] | None = None,
 ) -> Imported:
     """An NMEA 0183 log -> gnss (GGA, RMC, with VTG's course and speed), usbl ($PSIMSSB,
     $PSONLLD, or GGA with ``gga_source='usbl'``), attitude (HDT, $PIXSE,ATITUD) and navlog
     ($PIXSE,POSITI) streams; see ``nmea.read_nmea``. Without ``datum`` or settings the
-    first fix is the datum. ``date`` dates the fixes of a log without RMC or ZDA."""
+    first fix is the datum. ``date`` dates the fixes of a log without RMC or ZDA;
+    ``time_offsets`` ({stream: s}) is added to those streams' ``t``."""
     path = Path(path)
     nmea = read_nmea(
         path, date=date, gga_source=gga_source, uere=uere, require_checksum=require_checksum
@@ -286,6 +288,7 @@ def import_nmea(
     if not streams:
         counts = ", ".join(f"{r} {n}" for r, n in sorted(nmea.refused.items())) or "no sentences"
         raise MissionError(path, f"no usable GNSS or USBL fix ({counts})")
+    streams = shift_streams(streams, time_offsets or {}, report)
     located = [streams[n] for n in ("gnss", "usbl", "navlog") if n in streams]
     found = None
     if located:
@@ -301,11 +304,13 @@ def import_csv(
     *,
     settings: MissionSettings | None = None,
     timezone: str | None = None,
+    time_offsets: dict[str, float] | None = None,
 ) -> Imported:
     """A CSV log -> the one stream its column-mapping file names (``csv_import``).
 
     Without ``datum`` or settings the first row with a position (lat, lon) is the datum.
-    ``timezone`` (overriding the mapping's) reads ISO 8601 times written without a zone."""
+    ``timezone`` (overriding the mapping's) reads ISO 8601 times written without a zone;
+    ``time_offsets`` ({stream: s}) is added to those streams' ``t``."""
     path = Path(path)
     if not isinstance(mapping, CsvMapping):
         mapping = load_mapping(mapping)
@@ -323,7 +328,8 @@ def import_csv(
         located = frame[np.isfinite(frame["lat"]) & np.isfinite(frame["lon"])]
         if len(located):
             found = (located["lat"].iloc[0], located["lon"].iloc[0])
-    return _finish({mapping.stream: frame}, _datum_settings(path, datum, settings, found), report)
+    streams = shift_streams({mapping.stream: frame}, time_offsets or {}, report)
+    return _finish(streams, _datum_settings(path, datum, settings, found), report)
 
 
 def import_rosbag(
