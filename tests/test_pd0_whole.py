@@ -205,3 +205,46 @@ def test_time_offsets_option():
     with pytest.raises(MissionError, match="not in this import"):
         import_pd0(real("ooi-mi-dataset/remus600/adcp_auv_3.pd0"), time_offsets={"gnss": 1})
     assert isinstance(imported.mission.streams["navlog"], pd.DataFrame)
+
+
+def test_vmdas_navigation_block_layout():
+    """A VmDas 0x2000 block (78 bytes) built by hand from the VmDas layout: UTC date at
+    bytes 2-5, last fix's time (1e-4 s) at 22, its latitude and longitude as 32-bit binary
+    angles at 26 and 30."""
+    import dataclasses
+    import struct
+
+    from navfusion.io.pd0 import NAVIGATION, navigation_positions
+
+    pd0 = read_pd0(real("ooi-mi-dataset/remus600/adcp_auv_3.pd0"))
+    block = bytearray(78)
+    block[0:2] = b"\x00\x20"
+    block[2:6] = bytes([19, 12]) + struct.pack("<H", 2014)
+    bam = 2.0**31 / 180.0
+    struct.pack_into("<I", block, 22, 17 * 36_000_000 + 18 * 600_000 + 12_3400)  # 17:18:12.34
+    struct.pack_into("<i", block, 26, round(41.55 * bam))
+    struct.pack_into("<i", block, 30, round(-70.70 * bam))
+    fake = dataclasses.replace(pd0, blocks={NAVIGATION: [(0, bytes(block))]})
+    nav, layout = navigation_positions(fake)
+    assert layout == "vmdas"
+    assert nav["lat"].iloc[0] == pytest.approx(41.55, abs=1e-7)
+    assert nav["lon"].iloc[0] == pytest.approx(-70.70, abs=1e-7)
+    utc = pd.Timestamp("2014-12-19T17:18:12.34Z").timestamp()
+    assert nav["utc"].iloc[0] == pytest.approx(utc)
+    assert nav["t"].iloc[0] == pd0.time[0]
+
+
+def test_real_data_benchmark_figures():
+    """benchmarks/real_data.py on the RiverPro file: the calibration helps, and a constant
+    one fitted on the whole track reaches under 1 %DT on its second half."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "real_data.py"
+    spec = importlib.util.spec_from_file_location("real_data", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    streams = import_pd0(real("mhkit-dolfyn/RiverPro_test01.PD0")).mission.streams
+    r = bench.evaluate(streams, "gnss")
+    assert r["after_pct_dt"] < r["before_pct_dt"]
+    assert r["whole_fit_pct_dt"] < 1.0
+    assert 2.0 < r["alpha_deg"] < 10.0
