@@ -335,3 +335,47 @@ def calibrate_mission(path, reference: str | None = None, window: float = 30.0) 
         "reference": ref_name,
         "file": out,
     }
+
+
+def span_warnings(streams: dict[str, pd.DataFrame], least: float = 0.5) -> list[str]:
+    """One line for each stream whose rows fall mostly outside the span of the mission's
+    reference stream (imu, else dvl, else attitude): a clock offset or a log of another
+    day. ``least`` is the fraction inside below which a stream is flagged.
+
+    Parameters
+    ----------
+    streams : dict
+        Stream name -> table with a ``t`` column.
+    least : float
+        Smallest fraction of rows inside the reference span that passes.
+
+    Returns
+    -------
+    list of str
+        Warnings, empty when every stream overlaps.
+    """
+    reference = next((n for n in ("imu", "dvl", "attitude") if n in streams), None)
+    if reference is None or not len(streams[reference]):
+        return []
+    t_ref = streams[reference]["t"].to_numpy(float)
+    t0, t1 = float(np.nanmin(t_ref)), float(np.nanmax(t_ref))
+    out = []
+    for name, frame in streams.items():
+        if name in (reference, "truth") or "t" not in frame or not len(frame):
+            continue
+        t = frame["t"].to_numpy(float)
+        inside = float(np.mean((t >= t0) & (t <= t1)))
+        if inside >= least:
+            continue
+        where = (
+            f"it starts {t.min() - t1:+.0f} s after the {reference} ends"
+            if t.min() > t1
+            else f"it ends {t0 - t.max():.0f} s before the {reference} starts"
+            if t.max() < t0
+            else f"{100 * inside:.0f} % of its rows inside"
+        )
+        out.append(
+            f"{name}: {int(round(inside * len(t)))} of {len(t)} rows inside the {reference} span "
+            f"({where}): a clock offset? shift it with --time-offset {name}=SECONDS"
+        )
+    return out

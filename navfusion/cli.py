@@ -71,7 +71,9 @@ def validate(
     """Check a mission folder against the format and print a summary per stream."""
     from navfusion.io import load_mission, summarize
 
-    _print_table(summarize(load_mission(mission)), f"{mission}: valid")
+    loaded = load_mission(mission)
+    _print_table(summarize(loaded), f"{mission}: valid")
+    _print_span_warnings(loaded.streams)
 
 
 @app.command()
@@ -105,6 +107,7 @@ def process(
         progress=True, debug=debug, threads=threads,
     )  # fmt: skip
     solution.write(out, format=format)
+    _print_span_warnings(_shifted_mission(mission, time_offset))
     m = solution.metrics
     console.print(
         f"{filter}{' (smoothed)' if smooth else ''}: {len(solution.solution)} epochs "
@@ -116,6 +119,20 @@ def process(
                 f"  {name}: final {acc['final_pct_dt']:.3f} %DT, "
                 f"peak {acc['peak_pct_dt']:.3f} %DT over {acc['distance_m']:.0f} m"
             )
+
+
+def _print_span_warnings(streams_or_mission) -> None:
+    """Warn (stderr, one line each) of streams mostly outside the mission's time span."""
+    from navfusion.calibration import span_warnings
+    from navfusion.io import load_mission
+
+    streams = streams_or_mission
+    if isinstance(streams, Path):
+        streams = load_mission(streams).streams
+    elif not isinstance(streams, dict):
+        streams = streams.streams
+    for line in span_warnings(streams):
+        err_console.print(f"warning: {line}", highlight=False, markup=False, soft_wrap=True)
 
 
 def _shifted_mission(mission: Path, items):

@@ -61,6 +61,7 @@ def test_process_time_offset_moves_a_stream(tmp_path):
     out = tmp_path / "shifted"
     result = runner.invoke(app, [*base, str(out), "--time-offset", "gnss=3600"])
     assert result.exit_code == 0, result.output
+    assert "warning: gnss: 0 of 922 rows inside the dvl span" in result.output
     metrics = json.loads((out / "metrics.json").read_text())
     # the fixes moved an hour past the DVL's span: the filter fuses none of them
     assert metrics["mission"] == str(mission.resolve())

@@ -75,3 +75,17 @@ def test_clock_offset_of_a_constructed_survey_hours_off():
     assert found.correlation > 0.95
     with pytest.raises(ValueError, match="too few"):
         estimate_clock_offset(dvl.iloc[:5], gnss)
+
+
+def test_span_warnings_name_the_stream_and_how_far_off():
+    from navfusion.calibration import span_warnings
+
+    t = np.arange(0.0, 100.0)
+    dvl = pd.DataFrame({"t": t, "vx": 1.0, "vy": 0.0, "vz": 0.0})
+    assert span_warnings({"dvl": dvl, "gnss": pd.DataFrame({"t": t + 30.0})}) == []
+    late = span_warnings({"dvl": dvl, "gnss": pd.DataFrame({"t": t + 8 * 3600.0})})
+    assert len(late) == 1
+    assert late[0].startswith("gnss: 0 of 100 rows inside the dvl span")
+    assert "+28701 s after the dvl ends" in late[0] and "--time-offset gnss=" in late[0]
+    half = span_warnings({"dvl": dvl, "usbl": pd.DataFrame({"t": t + 70.0})})
+    assert "30 of 100 rows" in half[0] and "30 % of its rows inside" in half[0]
