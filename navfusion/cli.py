@@ -71,7 +71,9 @@ def validate(
     """Check a mission folder against the format and print a summary per stream."""
     from navfusion.io import load_mission, summarize
 
-    _print_table(summarize(load_mission(mission)), f"{mission}: valid")
+    loaded = load_mission(mission)
+    _print_table(summarize(loaded), f"{mission}: valid")
+    _print_span_warnings(loaded.streams)
 
 
 @app.command()
@@ -95,6 +97,10 @@ def process(
     tune: Annotated[
         bool, typer.Option("--tune", help="Tune the filter on this mission first (see tune).")
     ] = False,
+    time_offset: Annotated[
+        list[str] | None,
+        typer.Option("--time-offset", help="STREAM=SECONDS added to that stream's t (repeat)."),
+    ] = None,
 ) -> None:
     """Run the navigation filter over a mission and write solution.csv and metrics.json."""
     from navfusion.pipeline import process as run_process
@@ -102,10 +108,11 @@ def process(
     if tune:  # the tuned filter, written into the output folder, is the one processed
         filter = str(_tune_and_print(mission, filter, out / f"{Path(filter).stem}-tuned.toml"))
     solution = run_process(
-        mission, filter=filter, smooth=smooth, rate_hz=rate, progress=True, debug=debug,
-        threads=threads,
+        _shifted_mission(mission, time_offset), filter=filter, smooth=smooth, rate_hz=rate,
+        progress=True, debug=debug, threads=threads,
     )  # fmt: skip
     solution.write(out, format=format)
+    _print_span_warnings(_shifted_mission(mission, time_offset))
     m = solution.metrics
     console.print(
         f"{filter}{' (smoothed)' if smooth else ''}: {len(solution.solution)} epochs "
@@ -117,6 +124,39 @@ def process(
                 f"  {name}: final {acc['final_pct_dt']:.3f} %DT, "
                 f"peak {acc['peak_pct_dt']:.3f} %DT over {acc['distance_m']:.0f} m"
             )
+
+
+def _print_span_warnings(streams_or_mission) -> None:
+    """Warn (stderr, one line each) of streams mostly outside the mission's time span."""
+    from navfusion.calibration import span_warnings
+    from navfusion.io import load_mission
+
+    streams = streams_or_mission
+    if isinstance(streams, Path):
+        streams = load_mission(streams).streams
+    elif not isinstance(streams, dict):
+        streams = streams.streams
+    for line in span_warnings(streams):
+        err_console.print(f"warning: {line}", highlight=False, markup=False, soft_wrap=True)
+
+
+def _shifted_mission(mission: Path, items):
+    """The mission folder itself, or the mission with --time-offset applied (in memory)."""
+    if not items:
+        return mission
+    from navfusion.importers import parse_time_offsets
+    from navfusion.io import load_mission
+    from navfusion.io.mission import Mission
+
+    offsets = parse_time_offsets(items)
+    loaded = load_mission(mission)
+    missing = sorted(set(offsets) - set(loaded.streams))
+    if missing:
+        raise MissionError("--time-offset", f"the mission has no stream {', '.join(missing)}")
+    streams = dict(loaded.streams)
+    for name, seconds in offsets.items():
+        streams[name] = streams[name].assign(t=streams[name]["t"] + seconds)
+    return Mission(loaded.settings, streams, loaded.path)
 
 
 @app.command()
@@ -239,6 +279,29 @@ def _write_import(imported, out: Path) -> None:
     console.print(f"-> {out}")
 
 
+TimeOffsetOption = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--time-offset", help="STREAM=SECONDS added to that stream's t (repeat for more)."
+    ),
+]
+
+
+def _time_offsets(items):
+    from navfusion.importers import parse_time_offsets
+
+    return parse_time_offsets(items)
+
+
+def _sound_speed(text: str):
+    if text in ("auto", "file"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise MissionError("--sound-speed", f"expected auto, file or m/s, got {text!r}") from None
+
+
 def _triple(text: str | None, option: str):
     if text is None:
         return None
@@ -260,12 +323,17 @@ def import_pd0(
     mounting: Annotated[
         str | None, typer.Option(help="R,P,Y [deg] of the DVL axes in the body.")
     ] = None,
-    facing: Annotated[str, typer.Option(help="auto, down or up.")] = "auto",
+    facing: Annotated[str, typer.Option(help="auto (from the data), down or up.")] = "auto",
     sound_speed: Annotated[
-        float | None, typer.Option(help="Speed of sound [m/s] to rescale to.")
-    ] = None,
+        str, typer.Option(help="auto, file, or the speed of sound in m/s to rescale to.")
+    ] = "auto",
+    time_offset: TimeOffsetOption = None,
+    heading_offset: Annotated[
+        float, typer.Option(help="Added to the instrument's compass heading, deg.")
+    ] = 0.0,
 ) -> None:
-    """DVL bottom track, ADCP profile and attitude from a PD0 file."""
+    """DVL bottom track, ADCP profiles, attitude, depth and in-file GNSS/navigation from a
+    PD0 file."""
     from navfusion.importers import import_pd0 as run_import
     from navfusion.importers import parse_datum
 
@@ -275,7 +343,9 @@ def import_pd0(
         _triple(mounting, "--mounting"),
         settings=_existing_settings(out),
         facing=facing,
-        sound_speed=sound_speed,
+        sound_speed=_sound_speed(sound_speed),
+        time_offsets=_time_offsets(time_offset),
+        heading_offset=heading_offset,
     )
     _write_import(imported, out)
 
@@ -286,11 +356,12 @@ def import_nmea(
     file: Annotated[Path, typer.Argument(help="NMEA 0183 log.")],
     out: OutMission,
     datum: DatumOption = None,
-    date: Annotated[str | None, typer.Option(help="YYYY-MM-DD for logs without RMC.")] = None,
+    date: Annotated[str | None, typer.Option(help="YYYY-MM-DD, logs without RMC or ZDA.")] = None,
     gga_source: Annotated[str, typer.Option(help="GGA sentences are gnss or usbl.")] = "gnss",
     uere: Annotated[float | None, typer.Option(help="User range error [m] for HDOP.")] = None,
+    time_offset: TimeOffsetOption = None,
 ) -> None:
-    """GNSS (GGA, RMC) and USBL position fixes from an NMEA log."""
+    """GNSS, USBL, heading/attitude and INS navigation from an NMEA log."""
     import datetime as dt
 
     from navfusion.importers import import_nmea as run_import
@@ -307,6 +378,7 @@ def import_nmea(
         date=day,
         gga_source=gga_source,
         uere=uere,
+        time_offsets=_time_offsets(time_offset),
     )
     _write_import(imported, out)
 
@@ -318,13 +390,51 @@ def import_csv(
     mapping: Annotated[Path, typer.Option(help="Column-mapping TOML (docs/instruments.md).")],
     out: OutMission,
     datum: DatumOption = None,
+    timezone: Annotated[
+        str | None, typer.Option(help="Zone of ISO 8601 times without one: UTC, +02:00, ...")
+    ] = None,
+    time_offset: TimeOffsetOption = None,
 ) -> None:
     """One contract stream from a CSV log, through a column-mapping file."""
     from navfusion.importers import import_csv as run_import
     from navfusion.importers import parse_datum
 
     imported = run_import(
-        file, mapping, parse_datum(datum) if datum else None, settings=_existing_settings(out)
+        file,
+        mapping,
+        parse_datum(datum) if datum else None,
+        settings=_existing_settings(out),
+        timezone=timezone,
+        time_offsets=_time_offsets(time_offset),
+    )
+    _write_import(imported, out)
+
+
+@import_app.command("rosbag")
+@_reports_errors
+def import_rosbag(
+    bag: Annotated[Path, typer.Argument(help="ROS 1 .bag file or ROS 2 bag folder.")],
+    out: OutMission,
+    datum: DatumOption = None,
+    topics: Annotated[
+        Path | None, typer.Option(help="Topic map TOML: [topics] '/topic' = 'stream'.")
+    ] = None,
+    water_density: Annotated[
+        float, typer.Option(help="Water density [kg/m^3] for depth from pressure.")
+    ] = 1025.0,
+    time_offset: TimeOffsetOption = None,
+) -> None:
+    """IMU, attitude, depth, GNSS, DVL twist and odometry from a ROS bag."""
+    from navfusion.importers import import_rosbag as run_import
+    from navfusion.importers import parse_datum
+
+    imported = run_import(
+        bag,
+        parse_datum(datum) if datum else None,
+        settings=_existing_settings(out),
+        topic_map=topics,
+        water_density=water_density,
+        time_offsets=_time_offsets(time_offset),
     )
     _write_import(imported, out)
 
@@ -363,6 +473,35 @@ def report(
     from navfusion.report import build_report
 
     console.print(f"report -> {build_report(run_or_out, out_html=out, mission=mission)}")
+
+
+@app.command()
+@_reports_errors
+def calibrate(
+    mission: Annotated[Path, typer.Argument(help="Mission folder with dvl, attitude, gnss.")],
+    reference: Annotated[
+        str | None, typer.Option(help="gnss, usbl or navlog (default: the first present).")
+    ] = None,
+) -> None:
+    """Estimate the DVL's heading misalignment and scale against GNSS, USBL or the navlog
+    and write them to MISSION/dvl_calibration.toml."""
+    from navfusion.calibration import calibrate_mission
+
+    r = calibrate_mission(mission, reference)
+    console.print(
+        f"{r['reference']}: misalignment {r['alpha_deg']:+.3f} deg, scale {r['scale']:.5f} "
+        f"({r['pairs']} displacement pairs, residual {r['residual_m']:.2f} m); clock "
+        f"{r['reference']} - dvl {r['clock_offset_s']:+.2f} s",
+        highlight=False,
+        markup=False,
+    )
+    console.print(
+        f"-> {r['file']}; apply by importing again with --heading-offset "
+        f"{r['alpha_deg']:.3f} (heading from the DVL's own compass) or --mounting "
+        f"0,0,{r['alpha_deg']:.3f} (heading from another sensor)",
+        highlight=False,
+        markup=False,
+    )
 
 
 @app.command()

@@ -18,10 +18,10 @@ import numpy as np
 import pandas as pd
 
 from navfusion.errors import MissionError
-from navfusion.io.csv_import import CsvMapping, load_mapping, read_mapped_csv
+from navfusion.io.csv_import import CsvMapping, load_mapping, parse_timezone, read_mapped_csv
 from navfusion.io.mission import SETTINGS_FILE, Mission, load_mission, save_mission
 from navfusion.io.nmea import read_nmea
-from navfusion.io.pd0 import pd0_streams, read_pd0
+from navfusion.io.pd0 import pd0_import, read_pd0
 from navfusion.io.settings import MissionSettings, settings_to_toml_dict, validate_settings
 from navfusion.io.streams import STREAMS
 
@@ -122,6 +122,62 @@ def _finish(
     return Imported(Mission(settings, kept), report)
 
 
+def parse_time_offsets(items: Sequence[str] | None) -> dict[str, float]:
+    """'STREAM=SECONDS' items (the --time-offset option) -> {stream: seconds}."""
+    out: dict[str, float] = {}
+    for item in items or ():
+        name, _, value = item.partition("=")
+        name = name.strip()
+        try:
+            seconds = float(value)
+        except ValueError:
+            seconds = float("nan")
+        if name not in STREAMS or not np.isfinite(seconds):
+            raise MissionError(
+                "--time-offset",
+                f"expected STREAM=SECONDS with a stream of the contract, got {item!r}",
+            )
+        out[name] = seconds
+    return out
+
+
+def shift_streams(
+    streams: dict[str, pd.DataFrame], offsets: dict[str, float], report: ImportReport
+) -> dict[str, pd.DataFrame]:
+    """Add ``offsets[name]`` seconds to the ``t`` of each named stream (noted in the report);
+    naming a stream the import does not have is an error."""
+    missing = sorted(set(offsets) - set(streams))
+    if missing:
+        raise MissionError(
+            "--time-offset",
+            f"stream(s) {', '.join(missing)} not in this import (it has "
+            f"{', '.join(sorted(streams))})",
+        )
+    out = dict(streams)
+    for name, seconds in offsets.items():
+        out[name] = streams[name].assign(t=streams[name]["t"] + seconds)
+        report.notes.append(f"time offset {seconds:+.3f} s added to {name}")
+    return out
+
+
+def _clock_check(streams: dict[str, pd.DataFrame], report: ImportReport) -> None:
+    """Estimated offset between the dvl and gnss clocks (``calibration.estimate_clock_offset``),
+    in the report."""
+    from navfusion.calibration import estimate_clock_offset
+
+    if "dvl" not in streams or "gnss" not in streams:
+        return
+    try:
+        est = estimate_clock_offset(streams["dvl"], streams["gnss"])
+    except ValueError as exc:
+        report.notes.append(f"clock check dvl vs gnss: not estimated ({exc})")
+        return
+    report.notes.append(
+        f"clock check: gnss - dvl = {est.offset:+.2f} s (speed cross-correlation "
+        f"{est.correlation:.2f} over {est.samples} s; --time-offset dvl=SECONDS moves the dvl)"
+    )
+
+
 def import_pd0(
     path: str | Path,
     datum: Sequence[float] | None = None,
@@ -129,30 +185,43 @@ def import_pd0(
     *,
     settings: MissionSettings | None = None,
     facing: str = "auto",
-    sound_speed: float | None = None,
+    sound_speed: float | str | None = "auto",
     strict: bool = False,
+    time_offsets: dict[str, float] | None = None,
+    heading_offset: float = 0.0,
 ) -> Imported:
-    """A Teledyne RDI PD0 file -> dvl, adcp and attitude streams (``pd0.pd0_streams``).
+    """A Teledyne RDI PD0 file -> dvl, adcp, attitude, depth, gnss and navlog streams
+    (``pd0.pd0_import``), with what was decided from the data in the report's notes.
 
-    ``t`` is the ensemble time in Unix seconds. A PD0 file holds no position, so ``datum``
-    (lat, lon in degrees) is needed unless ``settings`` (an existing mission.toml) has one.
+    ``t`` is the ensemble time in Unix seconds on the instrument's clock. A PD0 file with
+    no position (no GNSS or navigation block) needs ``datum`` (lat, lon in degrees) unless
+    ``settings`` (an existing mission.toml) has one; with positions the first is the datum.
     ``mounting`` (roll, pitch, yaw of the DVL axes in the body [deg]) defaults to the
     settings' ``[dvl] mounting``, else zero. It is applied here, so the mission written has
     its streams in body axes (the contract) and ``[dvl] mounting`` zero.
-    ``facing`` ('auto', 'down', 'up') overrides the file's up/down bit, ``sound_speed``
-    [m/s] the speed of sound the instrument assumed, ``strict`` refuses any bad ensemble.
+    ``facing`` ('auto', 'down', 'up') overrides the facing decided from the data,
+    ``sound_speed`` ('auto', 'file' or m/s) the speed of sound, ``strict`` refuses any bad
+    ensemble, ``time_offsets`` ({stream: s}) is added to those streams' ``t``,
+    ``heading_offset`` [deg] to the compass heading (``pd0.pd0_import``).
     """
     path = Path(path)
     if mounting is None:
         mounting = settings.dvl.mounting if settings is not None else (0.0, 0.0, 0.0)
     mounting = tuple(float(x) for x in mounting)
     pd0 = read_pd0(path, strict=strict)
-    streams, refused = pd0_streams(pd0, mounting, facing=facing, sound_speed=sound_speed)
+    result = pd0_import(
+        pd0, mounting, facing=facing, sound_speed=sound_speed, heading_offset=heading_offset
+    )
     report = ImportReport(str(path), "PD0 ensemble", len(pd0) + len(pd0.skipped))
     if pd0.skipped:
         report.refused["input"] = dict(Counter(s.kind for s in pd0.skipped))
         report.notes += [f"skipped {s}" for s in pd0.skipped[:5]]
-    report.refused.update(refused)
+    report.refused.update(result.refused)
+    report.notes += result.notes
+    if result.counts:
+        report.notes.append("counts: " + ", ".join(f"{k} {v}" for k, v in result.counts.items()))
+    streams = shift_streams(result.streams, time_offsets or {}, report)
+    _clock_check(streams, report)
     blanking = pd0.fields["blank_after_transmit"] / 100.0
     bin_size = pd0.fields["cell_size"] / 100.0
     if np.ptp(blanking) or np.ptp(bin_size):
@@ -168,7 +237,14 @@ def import_pd0(
         # The contract's dvl and adcp streams are in body axes: nothing is left to rotate.
         "dvl": {"mounting": [0.0, 0.0, 0.0]},
     }
-    mission_settings = _datum_settings(path, datum, settings, None, updates)
+    found = None
+    for name in ("gnss", "navlog"):
+        if name in streams and len(streams[name]):
+            first = streams[name].iloc[0]
+            found = (float(first["lat"]), float(first["lon"]))
+            report.notes.append(f"datum: the first {name} position, unless given")
+            break
+    mission_settings = _datum_settings(path, datum, settings, found, updates)
     return _finish(streams, mission_settings, report)
 
 
@@ -181,10 +257,13 @@ def import_nmea(
     gga_source: str = "gnss",
     uere: float | None = None,
     require_checksum: bool = True,
+    time_offsets: dict[str, float] | None = None,
 ) -> Imported:
-    """An NMEA 0183 log -> gnss (GGA, RMC) and usbl ($PSIMSSB, or GGA with
-    ``gga_source='usbl'``) streams; see ``nmea.read_nmea``. Without ``datum`` or settings
-    the first fix is the datum. ``date`` dates the fixes of a log without RMC."""
+    """An NMEA 0183 log -> gnss (GGA, RMC, with VTG's course and speed), usbl ($PSIMSSB,
+    $PSONLLD, or GGA with ``gga_source='usbl'``), attitude (HDT, $PIXSE,ATITUD) and navlog
+    ($PIXSE,POSITI) streams; see ``nmea.read_nmea``. Without ``datum`` or settings the
+    first fix is the datum. ``date`` dates the fixes of a log without RMC or ZDA;
+    ``time_offsets`` ({stream: s}) is added to those streams' ``t``."""
     path = Path(path)
     nmea = read_nmea(
         path, date=date, gga_source=gga_source, uere=uere, require_checksum=require_checksum
@@ -197,13 +276,24 @@ def import_nmea(
             for reason, line in nmea.first_problem.items()
         ]
     streams = {
-        name: frame for name, frame in (("gnss", nmea.gnss), ("usbl", nmea.usbl)) if len(frame)
+        name: frame
+        for name, frame in (
+            ("gnss", nmea.gnss),
+            ("usbl", nmea.usbl),
+            ("attitude", nmea.attitude),
+            ("navlog", nmea.navlog),
+        )
+        if len(frame)
     }
     if not streams:
         counts = ", ".join(f"{r} {n}" for r, n in sorted(nmea.refused.items())) or "no sentences"
         raise MissionError(path, f"no usable GNSS or USBL fix ({counts})")
-    first = min((frame.iloc[0] for frame in streams.values()), key=lambda row: row["t"])
-    found = (first["lat"], first["lon"])
+    streams = shift_streams(streams, time_offsets or {}, report)
+    located = [streams[n] for n in ("gnss", "usbl", "navlog") if n in streams]
+    found = None
+    if located:
+        first = min((frame.iloc[0] for frame in located), key=lambda row: row["t"])
+        found = (first["lat"], first["lon"])
     return _finish(streams, _datum_settings(path, datum, settings, found), report)
 
 
@@ -213,13 +303,20 @@ def import_csv(
     datum: Sequence[float] | None = None,
     *,
     settings: MissionSettings | None = None,
+    timezone: str | None = None,
+    time_offsets: dict[str, float] | None = None,
 ) -> Imported:
     """A CSV log -> the one stream its column-mapping file names (``csv_import``).
 
-    Without ``datum`` or settings the first row with a position (lat, lon) is the datum."""
+    Without ``datum`` or settings the first row with a position (lat, lon) is the datum.
+    ``timezone`` (overriding the mapping's) reads ISO 8601 times written without a zone;
+    ``time_offsets`` ({stream: s}) is added to those streams' ``t``."""
     path = Path(path)
     if not isinstance(mapping, CsvMapping):
         mapping = load_mapping(mapping)
+    if timezone is not None:
+        parse_timezone(timezone)
+        mapping = mapping.model_copy(update={"timezone": timezone})
     frame = read_mapped_csv(path, mapping)
     report = ImportReport(str(path), "CSV row", len(frame))
     bad_time = ~np.isfinite(frame["t"].to_numpy(float))
@@ -231,7 +328,41 @@ def import_csv(
         located = frame[np.isfinite(frame["lat"]) & np.isfinite(frame["lon"])]
         if len(located):
             found = (located["lat"].iloc[0], located["lon"].iloc[0])
-    return _finish({mapping.stream: frame}, _datum_settings(path, datum, settings, found), report)
+    streams = shift_streams({mapping.stream: frame}, time_offsets or {}, report)
+    return _finish(streams, _datum_settings(path, datum, settings, found), report)
+
+
+def import_rosbag(
+    path: str | Path,
+    datum: Sequence[float] | None = None,
+    *,
+    settings: MissionSettings | None = None,
+    topic_map: str | Path | dict | None = None,
+    water_density: float = 1025.0,
+    time_offsets: dict[str, float] | None = None,
+) -> Imported:
+    """A ROS 1 or ROS 2 bag -> imu, attitude, depth, gnss, dvl and navlog streams
+    (``rosbag.read_rosbag``: by message type, or by the topic map's [topics]). Without
+    ``datum`` or settings the first NavSatFix is the datum; Odometry needs one."""
+    from navfusion.io.rosbag import load_topic_map, read_rosbag
+
+    path = Path(path)
+    topics = topic_map if isinstance(topic_map, dict) else load_topic_map(topic_map)
+    origin = tuple(datum) if datum is not None else None
+    if origin is None and settings is not None and settings.datum is not None:
+        origin = (settings.datum.lat, settings.datum.lon)
+    bag = read_rosbag(path, topics, origin, water_density)
+    report = ImportReport(str(path), "ROS message", bag.messages)
+    report.refused.update(bag.refused)
+    report.notes += [f"topic {t} -> {s}" for t, s in sorted(bag.topics.items())]
+    report.notes.append("frames: body FLU -> FRD, world ENU -> NED (docs/instruments.md)")
+    if not bag.streams:
+        raise MissionError(path, "no message of a type navfusion reads (see docs/instruments.md)")
+    streams = shift_streams(bag.streams, time_offsets or {}, report)
+    found = None
+    if "gnss" in streams:
+        found = (float(streams["gnss"]["lat"].iloc[0]), float(streams["gnss"]["lon"].iloc[0]))
+    return _finish(streams, _datum_settings(path, datum, settings, found), report)
 
 
 def write_imported(imported: Imported, out: str | Path, format: str = "csv") -> Path:
