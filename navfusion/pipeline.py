@@ -325,10 +325,11 @@ def _window(mission: Mission, t_end: float) -> Mission:
 
 def _heading_score(solution: Solution) -> tuple[float, float]:
     """(refused fraction of the worst stream, mean capped NIS/dof) of a window's gated
-    measurements: a
+    measurements but depth's: a
     heading far off shows as innovations the gate refuses; capping each NIS at its
     threshold keeps one outlier from deciding."""
     inn = solution.innovations
+    inn = inn[inn["stream"] != "depth"]  # the one aid a heading does not change
     if not len(inn):
         return 0.0, 0.0
     capped = np.minimum(inn["nis"], inn["threshold"]) / inn["dof"]

@@ -330,6 +330,7 @@ class ForwardPass:
         agree_needed = np.array([agreement_needed(g.reacquire_after) for g in gates], np.int64)
         n, A = self.P.shape[0], len(aids)
         run_nu, run_R = np.zeros((A, RUN_MAX, RUN_DOF)), np.zeros((A, RUN_MAX, RUN_DOF, RUN_DOF))
+        run_t = np.zeros((A, RUN_MAX))
         run_dx, run_count, cum_dx = np.zeros((A, RUN_MAX, n)), np.zeros(A, np.int64), np.zeros(n)
         noise_scale, scale_count = np.ones(A), np.zeros(A, np.int64)
         scale_step = np.array([g.adapt_step for g in gates], float)
@@ -351,8 +352,8 @@ class ForwardPass:
                 self.variances, self.nominal_store, self.store.arrays(),
                 self.corrections, self.updated, s.aid, s.row,
                 s.t, dof, threshold, *pack, reacquire_after, agree_needed, outage, gate_state,
-                run_nu, run_R, run_dx, run_count, cum_dx, noise_scale, scale_step, scale_count,
-                indices,
+                run_nu, run_t, run_R, run_dx, run_count, cum_dx, noise_scale, scale_step,
+                scale_count, indices,
                 *grid_args, self.monitor.debug, self.code, self.nis, self.noise_scale, reacquired,
             )  # fmt: skip
             if fail_j != -1:

@@ -6,8 +6,9 @@ outlier detection, Groves section 17.3). A run of ``reacquire_after`` consecutiv
 refusals means the filter, not the sensor, is more likely wrong (e.g. an overconfident
 position after a DVL gap), but only if the refused measurements agree with each other:
 one measurement never forces itself in. At the end of a run the candidate's innovation is
-compared with each earlier member's, carried to the present by the corrections the filter
-made since (``run_agreement``); with enough of them agreeing (``agreement_needed``) the
+compared with the trend of the earlier members', carried to the present by the
+corrections the filter made since (``run_agreement``); with enough of them agreeing
+(``agreement_needed``) the
 covariance of the states the sensor observes is inflated along the run's consensus
 innovation (``inflate_along``: a rank-one term, not a reset) and the candidate is used, so
 a gate can never lock the filter out and a lone outlier after a gap (multipath right after
@@ -149,37 +150,65 @@ def agreement_needed(reacquire_after: int) -> int:
 
 
 @njit(cache=True)
-def run_agreement(nu: np.ndarray, S: np.ndarray, H: np.ndarray, cum_dx: np.ndarray,
-                  run_nu: np.ndarray, run_R: np.ndarray, run_dx: np.ndarray, members: int,
-                  threshold: float, consensus: np.ndarray) -> int:  # fmt: skip
-    """How many of the ``members`` stored refusals agree with the candidate (nu, S).
+def run_agreement(nu: np.ndarray, t: float, R: np.ndarray, H: np.ndarray, cum_dx: np.ndarray,
+                  run_nu: np.ndarray, run_t: np.ndarray, run_R: np.ndarray,
+                  run_dx: np.ndarray, members: int, threshold: float,
+                  consensus: np.ndarray) -> int:  # fmt: skip
+    """How many of the ``members`` stored refusals agree with each other and with the
+    candidate (nu, R) at time t; 0 when the candidate itself disagrees.
 
-    A member k refused with innovation nu_k when the filter's corrections summed to
-    run_dx[k]; the corrections since then (cum_dx - run_dx[k]) moved the prediction by
+    A member k refused with innovation nu_k at run_t[k], when the filter's corrections
+    summed to run_dx[k]; the corrections since then moved the prediction by
     H (cum_dx - run_dx[k]) (to first order), so its innovation now is
-    nu_k' = nu_k - H (cum_dx - run_dx[k]). It agrees when the difference nu - nu_k'
-    passes the gate (chi-square with dim(nu) dof at ``threshold``) on S + R_k: the two
-    measurements' noises, and the filter's own uncertainty H P H^T for what the INS's
-    error may have done between them (an upper bound over a run of seconds).
-    ``consensus`` receives the mean of the candidate's and the agreeing members'
-    innovations, the direction ``inflate_along`` opens.
+    nu_k' = nu_k - H (cum_dx - run_dx[k]). Between the members an overconfident INS
+    drifts, so they are judged against their own trend, not against each other: per
+    component a Theil-Sen line (the median of the pairwise slopes, Sen 1968, and the
+    median intercept) through (run_t[k], nu_k'), robust to a minority of outliers. A
+    member agrees when its residual r_k passes the gate (chi-square with dim(nu) dof at
+    ``threshold``) on R + R_k + diag(s^2), s the residuals' robust scale (1.4826 times
+    their median absolute value); the candidate agrees when its residual from the trend
+    does. ``consensus`` receives the trend's value at t, the direction ``inflate_along``
+    opens.
     """
     d = nu.shape[0]
-    for a in range(d):
-        consensus[a] = nu[a]
-    agree = 0
-    for k in range(members):
+    m = members
+    v = np.empty((m, d))
+    for k in range(m):
         shift = H @ (cum_dx - run_dx[k])
-        diff = np.empty(d)
         for a in range(d):
-            diff[a] = nu[a] - (run_nu[k, a] - shift[a])
-        C = S + run_R[k, :d, :d]
-        if diff @ np.linalg.solve(C, diff) <= threshold:
-            agree += 1
-            for a in range(d):
-                consensus[a] += run_nu[k, a] - shift[a]
+            v[k, a] = run_nu[k, a] - shift[a]
+    slope, icept, scale2 = np.zeros(d), np.zeros(d), np.zeros(d)
     for a in range(d):
-        consensus[a] /= agree + 1
+        if m >= 2:
+            slopes = []
+            for i in range(m):
+                for k in range(i + 1, m):
+                    if run_t[k] != run_t[i]:
+                        slopes.append((v[k, a] - v[i, a]) / (run_t[k] - run_t[i]))
+            if len(slopes):
+                slope[a] = np.median(np.array(slopes))
+        if m >= 1:
+            icept[a] = np.median(v[:, a] - slope[a] * run_t[:m])
+            resid = np.abs(v[:, a] - icept[a] - slope[a] * run_t[:m])
+            scale2[a] = (1.4826 * np.median(resid)) ** 2 if m >= 3 else 0.0
+    mean_R = np.zeros((d, d))
+    for k in range(m):
+        mean_R += run_R[k, :d, :d] / max(m, 1)
+    e = np.empty(d)
+    for a in range(d):
+        consensus[a] = icept[a] + slope[a] * t if m >= 1 else nu[a]
+        e[a] = nu[a] - consensus[a]
+    C = R + mean_R + np.diag(scale2)
+    if m == 0 or e @ np.linalg.solve(C, e) > threshold:
+        return 0
+    agree = 0
+    for k in range(m):
+        r = np.empty(d)
+        for a in range(d):
+            r[a] = v[k, a] - icept[a] - slope[a] * run_t[k]
+        C = R + run_R[k, :d, :d] + np.diag(scale2)
+        if r @ np.linalg.solve(C, r) <= threshold:
+            agree += 1
     return agree
 
 

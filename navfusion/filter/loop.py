@@ -53,7 +53,7 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
          imu_step, q_scale_e, augmented, tau,
          variances, nominal_store, store, corrections, updated,
          q_aid, q_row, q_t, q_dof, threshold, kinds, items, item_start, spans, span_start, params,
-         reacq, reacquire_after, agree_needed, outage, gate_state, run_nu, run_R, run_dx,
+         reacq, reacquire_after, agree_needed, outage, gate_state, run_nu, run_t, run_R, run_dx,
          run_count, cum_dx, noise_scale, scale_step, scale_count, layout_idx, top, thickness,
          debug, code, nis_out, scale_out, reacquired):  # fmt: skip
     """Groups g0..g1-1 from epoch e_prev; no IMU-gap restart may lie inside (the caller
@@ -61,9 +61,10 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
     group not done, fail_j -1 when all went well, else the failing measurement (or
     PROPAGATION) with health's problem code, the state concerned and the epoch.
 
-    ``run_nu`` (aids, RUN_MAX, RUN_DOF), ``run_R`` (aids, RUN_MAX, RUN_DOF, RUN_DOF) and
-    ``run_dx`` (aids, RUN_MAX, n) keep each stream's current run of refusals, ``run_count``
-    its length, ``cum_dx`` the sum of every correction fed back so far (gating.run_agreement).
+    ``run_nu`` (aids, RUN_MAX, RUN_DOF) with the times ``run_t`` (aids, RUN_MAX), ``run_R``
+    (aids, RUN_MAX, RUN_DOF, RUN_DOF) and ``run_dx`` (aids, RUN_MAX, n) keep each stream's
+    current run of refusals, ``run_count`` its length, ``cum_dx`` the sum of every
+    correction fed back so far (gating.run_agreement).
     ``noise_scale`` holds each stream's online measurement-noise scale, moved after every
     gated sample by ``scale_step`` (0: fixed; gating.noise_scale_step), more for its first
     ``scale_count`` samples; ``scale_out`` gets
@@ -127,8 +128,9 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
             consensus = np.empty(d)
             if verdict == 2 and by_agreement:
                 members = min(run_count[a], RUN_MAX)
-                agree = run_agreement(nu_c, S, H_c, cum_dx, run_nu[a], run_R[a], run_dx[a],
-                                      members, threshold[j], consensus)  # fmt: skip
+                agree = run_agreement(nu_c, q_t[j], R_c, H_c, cum_dx, run_nu[a], run_t[a],
+                                      run_R[a], run_dx[a], members, threshold[j],
+                                      consensus)  # fmt: skip
                 if agree < agree_needed[a]:
                     # a lone measurement may not force itself in: refuse it, the run goes on
                     verdict = -1
@@ -139,6 +141,7 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
                 if by_agreement:  # keep the refusal for the run's agreement test
                     slot = run_count[a] % RUN_MAX
                     run_nu[a, slot, :d] = nu_c
+                    run_t[a, slot] = q_t[j]
                     run_R[a, slot, :d, :d] = R_c
                     run_dx[a, slot] = cum_dx
                     run_count[a] += 1
