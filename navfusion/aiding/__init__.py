@@ -6,6 +6,7 @@ filter TOML.
 
 from __future__ import annotations
 
+import logging
 from functools import lru_cache
 
 import numpy as np
@@ -31,6 +32,8 @@ from navfusion.errors import MissionError
 from navfusion.filter.config import FilterConfig
 from navfusion.filter.states import StateLayout
 from navfusion.sensor_specs import load_sensor
+
+_log = logging.getLogger(__name__)
 
 
 def _dvl(df, mission, config, layout):
@@ -92,10 +95,37 @@ def _vehicle_entry(mission, config) -> str:
 
 
 def vehicle_params(mission, config):
-    """The 3-DOF model of the mission's vehicle (``_vehicle_entry``)."""
+    """The 3-DOF model of the mission's vehicle: the vehicles/ entry (``_vehicle_entry``),
+    else, when no entry of that name exists and the filter names none, the geometry prior of
+    mission.toml [vehicle] (navfusion.model.geometry.geometry_prior: length, diameter and
+    mass given in the file, the optional keys used when present). The model's ``source``
+    says which, and the choice is logged (navfusion.aiding, level WARNING for a prior)."""
     from navfusion.model import load_params
+    from navfusion.model.geometry import GEOMETRY_KEYS, geometry_prior
 
-    return load_params(_vehicle_entry(mission, config))
+    name = _vehicle_entry(mission, config)
+    aid = config.aiding.model_velocity
+    try:
+        path = entry_path("vehicles", name)
+    except MissionError as exc:
+        vehicle = mission.settings.vehicle
+        given = vehicle.model_fields_set
+        if (aid is not None and aid.params) or not {"length", "diameter", "mass"} <= given:
+            raise MissionError(
+                exc.file, f"{exc.message}; or give length, diameter and mass in mission.toml "
+                "[vehicle] for a model from the vehicle's geometry", column=exc.column,
+            ) from None  # fmt: skip
+        keys = {k: getattr(vehicle, k) for k in GEOMETRY_KEYS if k in given}
+        try:
+            prior = geometry_prior(keys)
+        except ValueError as err:
+            raise MissionError(mission.path or "mission.toml", str(err), column="vehicle") from None
+        source = f"geometry prior of mission.toml [vehicle] (no vehicles/{name} entry)"
+        _log.warning("%s: model %s", vehicle.name, source)
+        return prior.params.with_covariance(prior.covariance, source)
+    params = load_params(path)
+    _log.info("%s: model from %s", mission.settings.vehicle.name, path)
+    return params
 
 
 def _rpm(mission):
@@ -187,20 +217,25 @@ def _kinematics(mission, config, imu, gyro, accel, inputs):
 
 def _mass_ratios(mission, config, params) -> tuple[float, float, float]:
     """(m / m_x, m / m_y, m / m_z) of the force balance from the vehicle entry's [vehicle]
-    table: mass over the model's surge mass (1 without a mass: X_udot is about 1 % of m
-    for a slender hull), and mass over m - Y_vdot and m - Z_wdot from ``sway_mass`` and
-    ``heave_mass`` if given, else the prolate spheroid of its length and diameter
-    (Fossen 2011 ch. 6, Lamb's k-factor); 0 (that axis stays calm-water) without them."""
-    vehicle = read_toml(entry_path("vehicles", _vehicle_entry(mission, config))).get("vehicle", {})
+    table (mission.toml [vehicle] for a geometry prior, which has no entry): mass over the
+    model's surge mass (1 without a mass: X_udot is about 1 % of m for a slender hull), and
+    mass over m - Y_vdot and m - Z_wdot from ``sway_mass`` and ``heave_mass`` if given, else
+    the prolate spheroid of its length and diameter (navfusion.model.hull, Fossen 2011 ch. 6,
+    Lamb's k-factor); 0 (that axis stays calm-water) without them."""
+    try:
+        path = entry_path("vehicles", _vehicle_entry(mission, config))
+        vehicle = read_toml(path).get("vehicle", {})
+    except MissionError:  # the geometry prior (vehicle_params): the mission's own geometry
+        s = mission.settings.vehicle
+        vehicle = {"mass": s.mass, "length": s.length, "diameter": s.diameter}
     mass = vehicle.get("mass")
     if not mass:
         return 1.0, 0.0, 0.0
     masses = [vehicle.get("sway_mass"), vehicle.get("heave_mass")]
     if None in masses and vehicle.get("length") and vehicle.get("diameter"):
-        from navfusion.sim.vehicle import GaviaParams, spheroid_added_mass  # the hull's physics
+        from navfusion.model.hull import spheroid_added_mass  # the hull's physics
 
-        hull = GaviaParams(length=vehicle["length"], diameter=vehicle["diameter"], mass=mass)
-        added = spheroid_added_mass(hull)
+        added = spheroid_added_mass(vehicle["length"], vehicle["diameter"])
         masses = [m if m is not None else mass - added[key]
                   for m, key in zip(masses, ("Y_vdot", "Z_wdot"), strict=True)]  # fmt: skip
     return (float(mass) / params.surge_mass,

@@ -40,12 +40,21 @@ class DatumSettings(_Table):
 
 
 class VehicleSettings(_Table):
-    """What the hydrodynamic model needs: name, length [m], diameter [m], mass [kg]."""
+    """What the hydrodynamic model needs: name, length [m], diameter [m], mass [kg]; for a
+    geometry prior (navfusion.model.geometry) optionally fin_area [m^2, one fin],
+    fin_count, propeller_diameter [m], nominal_rpm, nominal_speed [m/s through water at
+    nominal_rpm] and cg [x, y, z] [m, body FRD from the centre of buoyancy]."""
 
     name: Annotated[str, Field(strict=True, min_length=1)] = "gavia"
     length: Positive = 2.7
     diameter: Positive = 0.2
     mass: Positive = 70.0
+    fin_area: Positive | None = None
+    fin_count: Annotated[int, Field(ge=1)] | None = None
+    propeller_diameter: Positive | None = None
+    nominal_rpm: Positive | None = None
+    nominal_speed: Positive | None = None
+    cg: Vector3 | None = None
 
 
 def grade_figures(grade: str) -> dict[str, float]:

@@ -6,6 +6,10 @@ calm-water run), the rpm, the pitch and the pitch/yaw rates and their derivative
 
 - ``rls_identify``: recursive least squares with exponential forgetting on y = Phi^T Theta
   (observer paper eq. 9, Table 2; Ljung 1999 sec. 11.2), on line, one estimator per axis;
+  given a prior covariance (a geometry prior, navfusion.model.geometry) it is the Bayesian
+  RLS that starts at the prior and keeps its weight under forgetting (stabilised
+  forgetting, Kulhavy & Zarrop 1993; Gunnarsson 1996), so an axis the data do not excite
+  stays at the prior;
 - ``least_squares_fit``: batch linear least squares on the same regression;
 - ``prediction_error_fit``: output-error fit of the simulated velocity to the measured one
   with ``scipy.optimize.least_squares``, started from the batch solution (Ljung 1999 ch. 7).
@@ -123,15 +127,88 @@ def _rls(phi, y, valid, theta0, p0, forgetting):
     return history, error
 
 
+@njit(cache=True)
+def _rls_prior(phi, y, valid, theta0, info0, free, forgetting, noise_var):
+    """RLS regularised by a Gaussian prior N(theta0, info0^-1) on the ``free`` coefficients
+    (the others held at theta0), information form with stabilised forgetting:
+
+        R_k = lam R_(k-1) + (1 - lam) R_0 + x x^T / s^2,
+        r_k = lam r_(k-1) + (1 - lam) R_0 theta0 + x y'_k / s^2,   theta_k = R_k^-1 r_k,
+
+    the minimiser of sum_i lam^(k-i) (y_i - x_i^T theta)^2 / s^2 + (theta - theta0)^T R_0
+    (theta - theta0): the prior's weight never decays (Kulhavy & Zarrop 1993). With lam = 1
+    it is the exact Bayesian posterior mean. Returns the history, the a-priori errors and
+    R_n^-1, the posterior covariance of the free coefficients."""
+    n, m = phi.shape
+    idx = np.flatnonzero(free)
+    fixed = np.flatnonzero(~free)
+    theta = theta0.copy()
+    th0 = theta0[idx].copy()
+    R = info0.copy()
+    base = info0 @ th0
+    r = base.copy()
+    history = np.empty((n, m))
+    error = np.full(n, np.nan)
+    for k in range(n):
+        if valid[k]:
+            x_all = phi[k]
+            e = y[k] - np.dot(x_all, theta)
+            x = x_all[idx]
+            y_free = y[k]
+            for j in fixed:
+                y_free -= x_all[j] * theta0[j]
+            R = forgetting * R + (1.0 - forgetting) * info0 + np.outer(x, x) / noise_var
+            r = forgetting * r + (1.0 - forgetting) * base + x * (y_free / noise_var)
+            theta[idx] = np.linalg.solve(R, r)
+            error[k] = e
+        history[k] = theta
+    return history, error, np.linalg.inv(R)
+
+
+def _correlation_time(res: np.ndarray, max_lag: int = 100) -> float:
+    """Integrated autocorrelation time 1 + 2 sum rho_k of residuals, summed while rho_k
+    stays above 0.05 (Sokal's window): how many samples one independent one is worth."""
+    res = res - res.mean()
+    var = res @ res
+    if res.size < 10 or var <= 0.0:
+        return 1.0
+    tau = 1.0
+    for lag in range(1, min(max_lag, res.size // 4)):
+        rho = (res[:-lag] @ res[lag:]) / var
+        if rho < 0.05:
+            break
+        tau += 2.0 * rho
+    return tau
+
+
+def regression_noise(y, phi, ok) -> float:
+    """Variance per independent sample of the regression's equation error: the residual
+    variance of the batch least-squares fit, times the residuals' correlation time
+    (``_correlation_time``; the Savitzky-Golay derivative correlates about a window of
+    samples). Fewer rows than twice the coefficients: the variance of y."""
+    yv, pv = y[ok], phi[ok]
+    if yv.size < 2 * phi.shape[1]:
+        return float(np.var(yv)) if yv.size > 1 else 1.0
+    scale = np.sqrt(np.mean(pv**2, axis=0))
+    scale[scale == 0.0] = 1.0
+    sol = np.linalg.lstsq(pv / scale, yv, rcond=None)[0]
+    res = yv - (pv / scale) @ sol
+    var = res @ res / (yv.size - phi.shape[1])
+    return float(max(var, 1e-12) * _correlation_time(res))
+
+
 @dataclass(frozen=True)
 class RlsResult:
     """Parameter history (one row per sample, layout of ``ThreeDofParams.theta``), a-priori
-    identification errors y_k - Phi_k^T Theta_(k-1) per axis [m/s^2], the final parameters."""
+    identification errors y_k - Phi_k^T Theta_(k-1) per axis [m/s^2], the final parameters
+    (with the posterior covariance when a prior was given) and, then, the equation-error
+    standard deviation per axis the prior was weighed against [m/s^2]."""
 
     t: np.ndarray
     history: np.ndarray
     error: np.ndarray
     params: ThreeDofParams
+    noise_std: np.ndarray | None = None
 
     def rms_error(self) -> np.ndarray:
         """RMS of the a-priori identification error per axis [m/s^2]."""
@@ -142,19 +219,45 @@ def rls_identify(
     data: RegressionData,
     template: ThreeDofParams,
     forgetting: float = 0.9995,
-    p0: float = 1e8,
+    p0: float | None = None,
     theta0: np.ndarray | None = None,
+    prior_covariance: np.ndarray | None = None,
+    noise_std=None,
 ) -> RlsResult:
     """Recursive least squares on eq. (9), one estimator per axis (observer paper Table 2).
 
-    ``template`` gives the kind, Xn and surge mass; its coefficients start the recursion unless
-    ``theta0`` is given. ``forgetting`` < 1 lets the model follow a changing vehicle: its memory
-    is about 1 / (1 - forgetting) samples.
+    Parameters
+    ----------
+    data : RegressionData
+    template : ThreeDofParams
+        Kind, Xn and surge mass; its coefficients start the recursion unless ``theta0`` is
+        given. Its ``covariance`` is the prior unless ``p0`` or ``prior_covariance`` is given.
+    forgetting : float
+        In (0, 1]: the model follows a changing vehicle over about 1 / (1 - forgetting)
+        samples.
+    p0 : float, optional
+        Without a prior: P0 = p0 I (default 1e8, Ljung 1999 eq. 11.12, the covariance
+        inflated by 1/forgetting only while its trace is below its initial trace).
+    prior_covariance : array, optional
+        With a prior (this or ``template.covariance``): Bayesian RLS (``_rls_prior``) towards
+        ``theta0`` with that covariance (layout of ``theta``; coefficients of zero variance
+        are held); each axis's equation-error variance from ``noise_std`` [m/s^2, scalar or
+        per axis], else estimated from the data (``regression_noise``).
+
+    Returns
+    -------
+    RlsResult
     """
     if not 0.0 < forgetting <= 1.0:
         raise ValueError("forgetting must lie in (0, 1]")
     start = template.theta if theta0 is None else np.asarray(theta0, dtype=np.float64)
     start_axes = template.with_theta(start).coefficients
+    prior = prior_covariance
+    if prior is None and p0 is None:
+        prior = template.covariance
+    if prior is not None:
+        return _rls_with_prior(data, template, forgetting, start, prior, noise_std)
+    p0 = 1e8 if p0 is None else p0
     histories, errors = [], []
     for y, phi, c0 in zip(data.y, data.phi, start_axes, strict=True):
         ok = data.valid & np.isfinite(y)
@@ -163,6 +266,39 @@ def rls_identify(
         errors.append(e)
     history = np.hstack(histories)
     return RlsResult(data.t, history, np.column_stack(errors), template.with_theta(history[-1]))
+
+
+def _rls_with_prior(data, template, forgetting, start, prior, noise_std) -> RlsResult:
+    cov = template.with_covariance(prior).covariance  # validated, symmetric
+    sizes = n_coefficients(template.kind)
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    noise = np.broadcast_to(np.asarray(np.nan if noise_std is None else noise_std, float), 3)
+    histories, errors, noise_out = [], [], []
+    posterior = np.zeros_like(cov)
+    for axis, (y, phi) in enumerate(zip(data.y, data.phi, strict=True)):
+        a, b = offsets[axis], offsets[axis + 1]
+        ok = data.valid & np.isfinite(y)
+        block = cov[a:b, a:b]
+        free = np.diag(block) > 0.0
+        var = noise[axis] ** 2 if np.isfinite(noise[axis]) else regression_noise(y, phi, ok)
+        noise_out.append(np.sqrt(var))
+        if not free.any():  # every coefficient held by the prior
+            histories.append(np.tile(start[a:b], (len(y), 1)))
+            errors.append(np.where(ok, y - phi @ start[a:b], np.nan))
+            continue
+        info0 = np.linalg.inv(block[np.ix_(free, free)]) if free.any() else np.zeros((0, 0))
+        h, e, p_free = _rls_prior(
+            np.ascontiguousarray(phi), np.where(ok, y, 0.0), ok, start[a:b].copy(),
+            np.ascontiguousarray(info0), free, forgetting, var,
+        )  # fmt: skip
+        idx = a + np.flatnonzero(free)
+        posterior[np.ix_(idx, idx)] = p_free
+        histories.append(h)
+        errors.append(e)
+    history = np.hstack(histories)
+    source = "RLS regularised by the prior" + (f" ({template.source})" if template.source else "")
+    params = template.with_theta(history[-1]).with_covariance(posterior, source)
+    return RlsResult(data.t, history, np.column_stack(errors), params, np.array(noise_out))
 
 
 def least_squares_fit(data: RegressionData, template: ThreeDofParams) -> ThreeDofParams:

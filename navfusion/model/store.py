@@ -4,7 +4,8 @@ A name resolves to ``vehicles/NAME.toml`` (the ``vehicles`` catalogue); anything
 ``.toml`` is a path of the user's own. Layout:
 
     [vehicle]            # free description of the configuration (name, length, payload, ...)
-    [model]              # kind, xn [N/rpm^2], surge_mass [kg], alpha, beta, gamma
+    [model]              # kind, xn [N/rpm^2], surge_mass [kg], alpha, beta, gamma, and
+                         # optionally alpha_sigma, beta_sigma, gamma_sigma: standard errors
     [identification]     # optional provenance: method, samples, rms errors, ...
 """
 
@@ -20,7 +21,9 @@ from navfusion.errors import MissionError
 from navfusion.model.three_dof import ThreeDofParams
 
 _TABLES = {"vehicle", "model", "identification"}
-_MODEL_KEYS = {"kind", "xn", "surge_mass", "alpha", "beta", "gamma"}
+_AXES = ("alpha", "beta", "gamma")
+_SIGMA_KEYS = tuple(f"{axis}_sigma" for axis in _AXES)
+_MODEL_KEYS = {"kind", "xn", "surge_mass", *_AXES, *_SIGMA_KEYS}
 
 
 def vehicle_path(name_or_path: str | Path) -> Path:
@@ -35,7 +38,10 @@ def save_params(
     vehicle: dict | None = None,
     identification: dict | None = None,
 ) -> Path:
-    """Write ``params`` (and optional description tables) to TOML; returns the path."""
+    """Write ``params`` (and optional description tables) to TOML; returns the path.
+
+    The coefficients' standard errors (``params.sigma``) go to alpha_sigma, beta_sigma and
+    gamma_sigma when the model carries a covariance."""
     path = vehicle_path(name_or_path)
     doc: dict = {}
     if vehicle:
@@ -48,6 +54,10 @@ def save_params(
         "beta": [float(x) for x in params.beta],
         "gamma": [float(x) for x in params.gamma],
     }
+    if params.sigma is not None:
+        split = np.cumsum([params.alpha.size, params.beta.size])
+        for key, sig in zip(_SIGMA_KEYS, np.split(params.sigma, split), strict=True):
+            doc["model"][key] = [float(x) for x in sig]
     if identification:
         doc["identification"] = _plain(identification)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -56,7 +66,10 @@ def save_params(
 
 
 def load_params(name_or_path: str | Path) -> ThreeDofParams:
-    """Read the [model] table of a vehicle entry; unknown tables or keys are errors."""
+    """Read the [model] table of a vehicle entry; unknown tables or keys are errors.
+
+    Standard errors (alpha_sigma, beta_sigma, gamma_sigma, all three or none) become a
+    diagonal ``covariance``; ``source`` is the entry's path."""
     path = entry_path("vehicles", name_or_path)
     doc = read_toml(path)
     for key in doc:
@@ -71,7 +84,17 @@ def load_params(name_or_path: str | Path) -> ThreeDofParams:
     for key in ("alpha", "beta", "gamma"):
         if key not in model:
             raise MissionError(path, "missing coefficients", column=f"model.{key}")
+    given = [key for key in _SIGMA_KEYS if key in model]
+    if given and len(given) < 3:
+        missing = sorted(set(_SIGMA_KEYS) - set(given))[0]
+        raise MissionError(path, "standard errors need all three axes", column=f"model.{missing}")
     try:
+        covariance = None
+        if given:
+            sigma = np.concatenate([np.array(model[k], dtype=float) for k in _SIGMA_KEYS])
+            if np.any(sigma < 0.0):
+                raise ValueError("standard errors must not be negative")
+            covariance = np.diag(sigma**2)
         return ThreeDofParams(
             np.array(model["alpha"], dtype=float),
             np.array(model["beta"], dtype=float),
@@ -79,6 +102,8 @@ def load_params(name_or_path: str | Path) -> ThreeDofParams:
             xn=float(model.get("xn", 95e-6)),
             surge_mass=float(model.get("surge_mass", 70.75)),
             kind=str(model.get("kind", "linear")),
+            covariance=covariance,
+            source=str(path),
         )
     except (TypeError, ValueError) as exc:
         raise MissionError(path, str(exc), column="model") from exc

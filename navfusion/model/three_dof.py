@@ -16,7 +16,7 @@ surge mass of eq. (3) (see docs/currents.md for why the thrust is divided by m_x
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numba import njit
@@ -58,7 +58,10 @@ class ThreeDofParams:
     """Coefficients of eqs. (6)-(8): alpha (surge), beta (sway), gamma (heave).
 
     ``xn`` [N/rpm^2] is the thrust coefficient, ``surge_mass`` [kg] is m - X_udot, ``kind``
-    selects the paper's model or its nonlinear extension.
+    selects the paper's model or its nonlinear extension. ``covariance`` (optional, layout of
+    ``theta``) is the coefficients' covariance: a prior's (navfusion.model.geometry), an
+    entry's standard errors, or an identification's posterior; ``source`` says where the
+    model came from (a vehicles/ entry, a geometry prior, an identification).
     """
 
     alpha: np.ndarray
@@ -67,6 +70,8 @@ class ThreeDofParams:
     xn: float = 95e-6
     surge_mass: float = 70.75
     kind: str = "linear"
+    covariance: np.ndarray | None = field(default=None, compare=False)
+    source: str = field(default="", compare=False)
 
     def __post_init__(self):
         sizes = n_coefficients(self.kind)
@@ -79,6 +84,28 @@ class ThreeDofParams:
             object.__setattr__(self, name, arr)
         if not self.surge_mass > 0.0:
             raise ValueError("surge_mass must be positive")
+        if self.covariance is not None:
+            n = sum(sizes)
+            cov = np.array(self.covariance, dtype=np.float64)
+            if cov.ndim == 1:
+                cov = np.diag(cov**2) if cov.shape == (n,) else cov
+            if cov.shape != (n, n) or not np.all(np.isfinite(cov)):
+                raise ValueError(f"covariance of a {self.kind} model must be finite {n} x {n}")
+            object.__setattr__(self, "covariance", 0.5 * (cov + cov.T))
+
+    @property
+    def sigma(self) -> np.ndarray | None:
+        """Standard errors of the coefficients (layout of ``theta``), None without a
+        covariance."""
+        if self.covariance is None:
+            return None
+        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+
+    def with_covariance(self, covariance, source: str | None = None) -> ThreeDofParams:
+        """A copy carrying ``covariance`` (n x n, or standard errors as a vector of n)."""
+        return replace(
+            self, covariance=covariance, source=self.source if source is None else source
+        )
 
     @property
     def kind_code(self) -> int:

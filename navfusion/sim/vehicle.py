@@ -26,6 +26,9 @@ from numba import njit
 
 from navfusion.catalog import entry_path, read_toml
 from navfusion.errors import MissionError
+from navfusion.model.hull import helmbold_lift_slope
+from navfusion.model.hull import hull_radius as _hull_radius
+from navfusion.model.hull import spheroid_added_mass as _spheroid_added_mass
 from navfusion.sim.autopilot import AutopilotGains
 
 # Layout of the compiled coefficient vector (see ``VehicleModel.coef``)
@@ -116,8 +119,7 @@ class GaviaParams:
             derived["K_pdot"] = fin_roll_added_inertia(self)
         if self.fin_lift_slope is None:
             # Helmbold's low-aspect-ratio lift slope; the hull doubles the effective aspect ratio
-            ar = 2.0 * self.fin_span / self.fin_chord
-            derived["fin_lift_slope"] = 2 * np.pi * ar / (2.0 + np.sqrt(ar**2 + 4.0))
+            derived["fin_lift_slope"] = helmbold_lift_slope(self.fin_span, self.fin_chord)
         if self.drag_coefficient is None:
             thrust = self.thrust_coefficient * self.design_rpm**2
             q_area = 0.5 * self.rho * np.pi * r**2 * self.design_speed**2
@@ -135,29 +137,9 @@ class GaviaParams:
 
 
 def spheroid_added_mass(p: GaviaParams) -> dict[str, float]:
-    """Added mass of a prolate spheroid a = L/2, b = D/2 from Lamb's k-factors.
-
-    alpha_0, beta_0 and the expressions for X_udot, Y_vdot = Z_wdot, M_qdot = N_rdot are those
-    tabulated by Fossen (2011, ch. 6, after Imlay 1961) for a prolate spheroid.
-    """
-    a, b = 0.5 * p.length, 0.5 * p.diameter
-    e = np.sqrt(1.0 - (b / a) ** 2)
-    ln = np.log((1 + e) / (1 - e))
-    alpha0 = 2 * (1 - e**2) / e**3 * (0.5 * ln - e)
-    beta0 = 1 / e**2 - (1 - e**2) / (2 * e**3) * ln
-    m_s = 4.0 / 3.0 * np.pi * p.rho * a * b**2
-    k_rot = (
-        (b**2 - a**2) ** 2
-        * (alpha0 - beta0)
-        / (2 * (b**2 - a**2) + (b**2 + a**2) * (beta0 - alpha0))
-    )
-    return {
-        "X_udot": -alpha0 / (2 - alpha0) * m_s,
-        "Y_vdot": -beta0 / (2 - beta0) * m_s,
-        "Z_wdot": -beta0 / (2 - beta0) * m_s,
-        "M_qdot": -0.2 * k_rot * m_s,
-        "N_rdot": -0.2 * k_rot * m_s,
-    }
+    """Added mass of the prolate spheroid a = L/2, b = D/2 of the hull from Lamb's k-factors
+    (navfusion.model.hull.spheroid_added_mass: Fossen 2011 ch. 6, after Imlay 1961)."""
+    return _spheroid_added_mass(p.length, p.diameter, p.rho)
 
 
 def fin_roll_added_inertia(p: GaviaParams) -> float:
@@ -169,15 +151,9 @@ def fin_roll_added_inertia(p: GaviaParams) -> float:
 
 
 def hull_radius(p: GaviaParams, s: np.ndarray) -> np.ndarray:
-    """Hull radius [m] at distance s [m] from the nose: ellipse, cylinder, parabolic tail."""
-    r, r_end = 0.5 * p.diameter, 0.5 * p.tail_end_diameter
-    out = np.full_like(s, r)
-    nose = s < p.nose_length
-    out[nose] = r * np.sqrt(np.clip(1 - ((p.nose_length - s[nose]) / p.nose_length) ** 2, 0, 1))
-    s_t = p.length - p.tail_length
-    tail = s > s_t
-    out[tail] = r - (r - r_end) * ((s[tail] - s_t) / p.tail_length) ** 2
-    return out
+    """Hull radius [m] at distance s [m] from the nose: ellipse, cylinder, parabolic tail
+    (navfusion.model.hull.hull_radius)."""
+    return _hull_radius(s, p.length, p.diameter, p.nose_length, p.tail_length, p.tail_end_diameter)
 
 
 class VehicleModel:

@@ -1,0 +1,95 @@
+"""RLS regularised by a prior (navfusion.model.identification.rls_identify with a covariance):
+an unexcited coefficient stays at the prior, an excited one converges to the truth."""
+
+import numpy as np
+import pytest
+
+from navfusion.model import ThreeDofParams, rls_identify
+from navfusion.model.identification import RegressionData
+
+NOISE = 0.01  # m/s^2, white equation error
+
+
+def synthetic(n=4000, seed=0, dead=(9,)):
+    """A regression y = Phi theta_true + noise with independent unit regressors, the
+    columns in ``dead`` (layout of theta) never excited (zero), as v|v| on straight runs."""
+    rng = np.random.default_rng(seed)
+    sizes = (8, 7, 8)
+    phis = [rng.standard_normal((n, k)) for k in sizes]
+    offsets = np.cumsum((0, *sizes))
+    for j in dead:
+        axis = np.searchsorted(offsets, j, side="right") - 1
+        phis[axis][:, j - offsets[axis]] = 0.0
+    truth = rng.uniform(-1.0, 1.0, offsets[-1])
+    true_axes = np.split(truth, offsets[1:-1])
+    ys = tuple(p @ c + NOISE * rng.standard_normal(n) for p, c in zip(phis, true_axes, strict=True))
+    data = RegressionData(np.arange(n) * 0.1, ys, tuple(phis), np.ones(n, dtype=bool))
+    return data, truth
+
+
+def template(theta):
+    return ThreeDofParams(theta[:8], theta[8:15], theta[15:])
+
+
+def test_an_unexcited_coefficient_stays_at_the_prior_and_an_excited_one_converges():
+    data, truth = synthetic()
+    prior_theta = truth + 0.3  # every coefficient 0.3 off; 9 (b2) is the unexcited one
+    prior_theta[9] = -2.0  # a damping coefficient the data cannot see
+    sigma = np.full(truth.size, 0.5)
+    result = rls_identify(data, template(prior_theta).with_covariance(sigma), forgetting=1.0)
+    theta = result.params.theta
+    assert theta[9] == pytest.approx(-2.0, abs=1e-12)  # exactly the prior: no information
+    assert result.params.sigma[9] == pytest.approx(0.5, rel=1e-9)  # nor any less doubt
+    excited = np.arange(truth.size) != 9
+    # posterior of n samples with unit regressors: sigma ~ NOISE / sqrt(n) = 1.6e-4
+    np.testing.assert_allclose(theta[excited], truth[excited], atol=1e-3)
+    assert np.all(result.params.sigma[excited] < 5e-4)
+    assert result.noise_std == pytest.approx([NOISE] * 3, rel=0.1)
+
+
+def test_without_a_prior_the_unexcited_coefficient_is_left_where_it_started():
+    # the plain RLS (P0 = 1e8) keeps an unexcited coefficient at its start as well, but
+    # gives no posterior covariance: the prior path is what carries the doubt on
+    data, truth = synthetic()
+    result = rls_identify(data, template(truth + 0.3), forgetting=1.0)
+    assert result.params.covariance is None
+    assert result.params.theta[9] == pytest.approx(truth[9] + 0.3)
+
+
+def test_a_weakly_excited_coefficient_moves_only_as_far_as_the_data_allow():
+    """One coefficient's regressor 1e-3 of the others': the recursion ends at the batch
+    Bayesian posterior mean (Phi^T Phi / s^2 + S0^-1)^-1 (Phi^T y / s^2 + S0^-1 theta0),
+    whose weak coefficient keeps part of the prior's offset."""
+    data, truth = synthetic(dead=())
+    phi = data.phi[1].copy()
+    phi[:, 1] *= 1e-3
+    y = list(data.y)
+    y[1] = phi @ truth[8:15] + NOISE * np.random.default_rng(5).standard_normal(len(y[1]))
+    data = RegressionData(data.t, tuple(y), (data.phi[0], phi, data.phi[2]), data.valid)
+    prior_theta = truth.copy()
+    prior_theta[9] = truth[9] + 1.0
+    sigma0 = 0.5
+    result = rls_identify(
+        data, template(prior_theta).with_covariance(np.full(truth.size, sigma0)),
+        forgetting=1.0, noise_std=NOISE,
+    )  # fmt: skip
+    info = phi.T @ phi / NOISE**2 + np.eye(7) / sigma0**2
+    mean = np.linalg.solve(info, phi.T @ y[1] / NOISE**2 + prior_theta[8:15] / sigma0**2)
+    np.testing.assert_allclose(result.params.theta[8:15], mean, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(result.params.covariance[8:15, 8:15], np.linalg.inv(info),
+                               rtol=1e-6)  # fmt: skip
+    # 40 units of information against the prior's 4: about a tenth of the offset is left
+    assert 0.0 < (mean[1] - truth[9]) < 0.5
+
+
+def test_stabilised_forgetting_keeps_the_prior_weight():
+    # with forgetting, an unexcited coefficient stays at its prior with its prior variance
+    data, truth = synthetic()
+    prior_theta = truth + 0.3
+    result = rls_identify(
+        data, template(prior_theta).with_covariance(np.full(truth.size, 0.5)), forgetting=0.99
+    )
+    assert result.params.theta[9] == pytest.approx(prior_theta[9], abs=1e-12)
+    assert result.params.sigma[9] == pytest.approx(0.5, rel=1e-6)
+    excited = np.arange(truth.size) != 9
+    np.testing.assert_allclose(result.params.theta[excited], truth[excited], atol=0.01)
