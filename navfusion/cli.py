@@ -319,5 +319,95 @@ def catalog(
         console.print(f"  {name}")
 
 
+@app.command()
+@_reports_errors
+def identify(
+    mission: Annotated[Path, typer.Argument(help="Mission folder with imu, dvl and rpm.")],
+    out: Annotated[Path, typer.Option("--out", help="Vehicle entry to write (TOML).")],
+    filter: Annotated[
+        str, typer.Option("--filter", help="Filter whose model_velocity params is the prior.")
+    ] = "model-aided",
+    forgetting: Annotated[
+        float, typer.Option(min=0.5, max=1.0, help="RLS forgetting factor (1: none).")
+    ] = 1.0,
+) -> None:
+    """Identify the vehicle's 3-DOF model from the mission's DVL-locked spans by RLS
+    regularised by its prior (the vehicles/ entry or the geometry prior of mission.toml
+    [vehicle]) and write it with its provenance and standard errors."""
+    import numpy as np
+    import pandas as pd
+
+    from navfusion.aiding import require_damping, vehicle_params
+    from navfusion.aiding.model_velocity import imu_model_inputs, rls_params
+    from navfusion.filter.config import load_filter
+    from navfusion.io.mission import load_mission
+    from navfusion.model import save_params
+    from navfusion.model.identification import valid_spans
+
+    loaded = load_mission(mission)
+    config = load_filter(filter)
+    imu, dvl = loaded.get("imu"), loaded.get("dvl")
+    if imu is None or dvl is None or not len(dvl):
+        raise MissionError(mission, "identification needs the imu and dvl streams")
+    rpm = next((df.dropna(subset=["rpm"]) for df in (loaded.get("control"), loaded.get("navlog"))
+                if df is not None and "rpm" in df and df["rpm"].notna().any()), None)  # fmt: skip
+    if rpm is None:
+        raise MissionError(mission, "identification needs rpm in control or navlog")
+
+    def held(columns):
+        return pd.DataFrame(imu[columns].to_numpy(float)).ffill().bfill().to_numpy(float)
+
+    pitch = ()
+    navlog = loaded.get("navlog")
+    if navlog is not None and navlog["pitch"].notna().sum() >= 2:
+        logged = navlog.dropna(subset=["pitch"])
+        pitch = (logged["t"].to_numpy(float), logged["pitch"].to_numpy(float))
+    inputs = imu_model_inputs(
+        imu["t"].to_numpy(float), held(["gyro_x", "gyro_y", "gyro_z"]),
+        held(["accel_x", "accel_y", "accel_z"]), rpm["t"].to_numpy(float),
+        rpm["rpm"].to_numpy(float), *pitch,
+    )  # fmt: skip
+    prior = vehicle_params(loaded, config)
+    params, result, data = rls_params(prior, inputs, dvl, loaded.get("adcp"), forgetting)
+    require_damping(params, str(out))
+    spans = [[float(data.t[a]), float(data.t[b - 1])] for a, b in valid_spans(data.valid)]
+    if not spans:
+        raise MissionError(mission, "no DVL bottom-locked span to identify from")
+    v = loaded.settings.vehicle
+    method = (
+        "RLS (observer paper eq. 9) regularised by the prior (Bayesian, stabilised forgetting)"
+        if prior.covariance is not None
+        else "RLS (observer paper eq. 9), P0 = 1e8 I (the prior has no covariance)"
+    )
+    identification = {
+        "method": method,
+        "mission": str(Path(mission).resolve()),
+        "prior": prior.source or "vehicles/ entry",
+        "forgetting": forgetting,
+        "spans": spans,
+        "samples": int(data.valid.sum()),
+        "velocity_through_water": "DVL bottom track minus the ADCP's near-bin current"
+        if loaded.get("adcp") is not None
+        else "DVL bottom track (calm water assumed: no ADCP)",
+        "rms_error": [float(x) for x in result.rms_error()],
+    }
+    if result.noise_std is not None:
+        identification["noise_std"] = [float(x) for x in result.noise_std]
+    path = save_params(
+        params, out, vehicle={"name": v.name, "length": v.length, "diameter": v.diameter,
+                              "mass": v.mass},
+        identification=identification,
+    )  # fmt: skip
+    console.print(
+        f"identified {v.name} from {len(spans)} bottom-locked span(s), "
+        f"{identification['samples']} samples, prior: {identification['prior']} -> {path}",
+        highlight=False, soft_wrap=True,
+    )  # fmt: skip
+    moved = np.abs(params.theta - prior.theta)
+    if prior.sigma is not None:
+        moved = moved / np.where(prior.sigma > 0, prior.sigma, np.inf)
+        console.print(f"  largest change from the prior: {moved.max():.2f} sigma", highlight=False)
+
+
 if __name__ == "__main__":
     app()

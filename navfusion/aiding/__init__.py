@@ -86,9 +86,13 @@ def _adcp(df, mission, config, layout):
     )  # fmt: skip
 
 
+GEOMETRY_PRIOR = "geometry"  # model_velocity.params naming the geometry prior itself
+
+
 def _vehicle_entry(mission, config) -> str:
     """The vehicles/ entry (or TOML path) of the model: the filter's
-    ``model_velocity.params``, else vehicles/NAME-3dof for mission.toml [vehicle] name."""
+    ``model_velocity.params``, else vehicles/NAME-3dof for mission.toml [vehicle] name;
+    ``params = "geometry"`` (GEOMETRY_PRIOR) names the geometry prior instead of an entry."""
     aid = config.aiding.model_velocity
     name = aid.params if aid is not None else None
     return name or f"{mission.settings.vehicle.name}-3dof"
@@ -96,36 +100,47 @@ def _vehicle_entry(mission, config) -> str:
 
 def vehicle_params(mission, config):
     """The 3-DOF model of the mission's vehicle: the vehicles/ entry (``_vehicle_entry``),
-    else, when no entry of that name exists and the filter names none, the geometry prior of
-    mission.toml [vehicle] (navfusion.model.geometry.geometry_prior: length, diameter and
-    mass given in the file, the optional keys used when present). The model's ``source``
-    says which, and the choice is logged (navfusion.aiding, level WARNING for a prior)."""
+    else the geometry prior of mission.toml [vehicle] (navfusion.model.geometry
+    .geometry_prior: length, diameter and mass given in the file, the optional keys used
+    when present) when the filter asks for it (``params = "geometry"``) or names no entry
+    and vehicles/NAME-3dof does not exist. The model's ``source`` says which, and the choice
+    is logged (logger navfusion.aiding: WARNING for a prior, INFO for an entry)."""
     from navfusion.model import load_params
     from navfusion.model.geometry import GEOMETRY_KEYS, geometry_prior
 
     name = _vehicle_entry(mission, config)
     aid = config.aiding.model_velocity
-    try:
-        path = entry_path("vehicles", name)
-    except MissionError as exc:
-        vehicle = mission.settings.vehicle
-        given = vehicle.model_fields_set
-        if (aid is not None and aid.params) or not {"length", "diameter", "mass"} <= given:
-            raise MissionError(
-                exc.file, f"{exc.message}; or give length, diameter and mass in mission.toml "
-                "[vehicle] for a model from the vehicle's geometry", column=exc.column,
-            ) from None  # fmt: skip
-        keys = {k: getattr(vehicle, k) for k in GEOMETRY_KEYS if k in given}
+    vehicle = mission.settings.vehicle
+    given = vehicle.model_fields_set
+    has_geometry = {"length", "diameter", "mass"} <= given
+    if name != GEOMETRY_PRIOR:
         try:
-            prior = geometry_prior(keys)
-        except ValueError as err:
-            raise MissionError(mission.path or "mission.toml", str(err), column="vehicle") from None
+            path = entry_path("vehicles", name)
+        except MissionError as exc:
+            if (aid is not None and aid.params) or not has_geometry:
+                raise MissionError(
+                    exc.file, f"{exc.message}; or give length, diameter and mass in "
+                    "mission.toml [vehicle] for a model from the vehicle's geometry",
+                    column=exc.column,
+                ) from None  # fmt: skip
+        else:
+            params = load_params(path)
+            _log.info("%s: model from %s", vehicle.name, path)
+            return params
         source = f"geometry prior of mission.toml [vehicle] (no vehicles/{name} entry)"
-        _log.warning("%s: model %s", vehicle.name, source)
-        return prior.params.with_covariance(prior.covariance, source)
-    params = load_params(path)
-    _log.info("%s: model from %s", mission.settings.vehicle.name, path)
-    return params
+    else:
+        if not has_geometry:
+            raise MissionError(
+                mission.path or "mission.toml", 'params = "geometry" needs length, diameter '
+                "and mass in mission.toml [vehicle]", column="vehicle",
+            )  # fmt: skip
+        source = "geometry prior of mission.toml [vehicle]"
+    try:
+        prior = geometry_prior({k: getattr(vehicle, k) for k in GEOMETRY_KEYS if k in given})
+    except ValueError as err:
+        raise MissionError(mission.path or "mission.toml", str(err), column="vehicle") from None
+    _log.warning("%s: model %s", vehicle.name, source)
+    return prior.params.with_covariance(prior.covariance, source)
 
 
 def _rpm(mission):

@@ -196,11 +196,13 @@ FACTORS = {
         0.45, 0.2, "axial C_d on the frontal area with appendages: 0.27 for REMUS 100 "
         "(Prestero 2001), 0.695 for Gavia at its design point"),
     "thrust_kt": Factor(
-        0.3, 0.1, "propeller thrust coefficient K_T at the working advance ratio "
-        "(open-water charts of small-AUV propellers, 0.2-0.4)"),
+        0.3, 0.2, "propeller thrust coefficient K_T at the working advance ratio, N the "
+        "logged rpm: 0.2-0.4 on open-water charts, 0.02 for REMUS 100 at 1500 rpm"),
     "propeller_ratio": Factor(
         0.75, 0.15, "propeller diameter / hull diameter when the propeller is not given"),
     "speed_rel": Factor(0.0, 0.05, "relative error of the stated nominal speed"),
+    "nose_fraction": Factor(NOSE_FRACTION, 0.04, "nose length / L of an unknown profile"),
+    "tail_fraction": Factor(TAIL_FRACTION, 0.1, "tail cone length / L of an unknown profile"),
     "cross_flow_cd": Factor(1.1, 0.2, "cylinder cross-flow drag, subcritical (Hoerner 1965)"),
     "body_lift_coefficient": Factor(1.2, 0.4, "c_yd of body lift (Hoerner; Prestero 2001)"),
     "body_lift_cp": Factor(0.65, 0.1, "centre of pressure of body lift, fraction of L"),
@@ -231,8 +233,9 @@ class GeometryPrior:
         return np.sqrt(np.diag(self.covariance))
 
 
-def _prior_hull(v: dict, f: dict) -> HullPhysics:
-    """The HullPhysics of mission keys ``v`` with factor values ``f`` (GEOMETRY_KEYS)."""
+def _prior_hull(v: dict, f: dict, nominal: dict) -> HullPhysics:
+    """The HullPhysics of mission keys ``v`` (GEOMETRY_KEYS) with factor values ``f``, the
+    factors' nominal values ``nominal``."""
     length, diameter, mass = v["length"], v["diameter"], v["mass"]
     rpm, speed = v.get("nominal_rpm"), v.get("nominal_speed")
     if speed is not None:
@@ -241,11 +244,17 @@ def _prior_hull(v: dict, f: dict) -> HullPhysics:
     drag = None
     if d_prop is not None or rpm is None or speed is None:
         # the propeller law T = K_T rho n^2 D_p^4, n = N / 60 rev/s (Carlton 2012 ch. 6)
-        if d_prop is None:
-            d_prop = f["propeller_ratio"] * diameter
-        xn = f["thrust_kt"] * RHO_SEA * d_prop**4 / 3600.0
+        def law(kt, ratio):
+            return kt * RHO_SEA * (d_prop or ratio * diameter) ** 4 / 3600.0
+
+        xn = law(f["thrust_kt"], f["propeller_ratio"])
         if rpm is None or speed is None:
-            drag = f["drag_coefficient"]
+            # no design point: the drag of C_d, scaled by how far this Xn lies from the
+            # nominal factors' (the a3 that keeps the steady speed of the nominal prior
+            # given this Xn, which the model holds fixed): the thrust law's doubt lands
+            # on a3, the coefficient identification can correct
+            nominal_xn = law(nominal["thrust_kt"], nominal["propeller_ratio"])
+            drag = f["drag_coefficient"] * xn / nominal_xn
     else:  # thrust balances the drag at the design point
         xn = 0.5 * RHO_SEA * f["drag_coefficient"] * np.pi * diameter**2 / 4 * speed**2 / rpm**2
     cg = v.get("cg")
@@ -259,6 +268,7 @@ def _prior_hull(v: dict, f: dict) -> HullPhysics:
     side = np.sqrt(fin_area)  # a square fin: span = chord
     return HullPhysics(
         length=length, diameter=diameter, mass=mass, thrust_coefficient=xn,
+        nose_length=f["nose_fraction"] * length, tail_length=f["tail_fraction"] * length,
         nominal_rpm=rpm, nominal_speed=speed, drag_coefficient=drag,
         buoyancy_excess=f["buoyancy_fraction"] * mass * GRAVITY, x_g=x_g, y_g=y_g, z_g=z_g,
         cross_flow_cd=f["cross_flow_cd"], body_lift_coefficient=f["body_lift_coefficient"],
@@ -278,8 +288,9 @@ def _used_factors(v: dict) -> list[str]:
     """The factors a vehicle's keys leave to the prior (the others do not enter)."""
     has_point = v.get("nominal_rpm") is not None and v.get("nominal_speed") is not None
     has_prop = v.get("propeller_diameter") is not None
-    used = ["cross_flow_cd", "body_lift_coefficient", "body_lift_cp", "added_mass_scale",
-            "fin_lift_scale", "fin_x_fraction", "buoyancy_fraction"]  # fmt: skip
+    used = ["nose_fraction", "tail_fraction", "cross_flow_cd", "body_lift_coefficient",
+            "body_lift_cp", "added_mass_scale", "fin_lift_scale", "fin_x_fraction",
+            "buoyancy_fraction"]  # fmt: skip
     if has_point:
         used.append("speed_rel")
     if has_prop or not has_point:
@@ -320,7 +331,7 @@ def geometry_prior(vehicle: dict, factors: dict[str, Factor] | None = None) -> G
             raise ValueError(f"a geometry prior needs a positive {key}")
     table = {**FACTORS, **(factors or {})}
     nominal = {k: f.value for k, f in table.items()}
-    hull = _prior_hull(v, nominal)
+    hull = _prior_hull(v, nominal, nominal)
     params = derive_three_dof(hull)
     used = _used_factors(v)
     jac = np.empty((params.theta.size, len(used)))
@@ -329,7 +340,8 @@ def geometry_prior(vehicle: dict, factors: dict[str, Factor] | None = None) -> G
         step = 1e-4 * max(abs(nominal[key]), table[key].sigma)
         ends = []
         for sign in (1.0, -1.0):
-            p = derive_three_dof(_prior_hull(v, {**nominal, key: nominal[key] + sign * step}))
+            f = {**nominal, key: nominal[key] + sign * step}
+            p = derive_three_dof(_prior_hull(v, f, nominal))
             ends.append((p.theta, p.xn))
         jac[:, j] = (ends[0][0] - ends[1][0]) / (2 * step)
         d_xn[j] = (ends[0][1] - ends[1][1]) / (2 * step)

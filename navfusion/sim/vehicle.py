@@ -26,9 +26,11 @@ from numba import njit
 
 from navfusion.catalog import entry_path, read_toml
 from navfusion.errors import MissionError
+from navfusion.model.geometry import HullPhysics, derive_three_dof
 from navfusion.model.hull import helmbold_lift_slope
 from navfusion.model.hull import hull_radius as _hull_radius
 from navfusion.model.hull import spheroid_added_mass as _spheroid_added_mass
+from navfusion.model.three_dof import ThreeDofParams
 from navfusion.sim.autopilot import AutopilotGains
 
 # Layout of the compiled coefficient vector (see ``VehicleModel.coef``)
@@ -140,6 +142,32 @@ def spheroid_added_mass(p: GaviaParams) -> dict[str, float]:
     """Added mass of the prolate spheroid a = L/2, b = D/2 of the hull from Lamb's k-factors
     (navfusion.model.hull.spheroid_added_mass: Fossen 2011 ch. 6, after Imlay 1961)."""
     return _spheroid_added_mass(p.length, p.diameter, p.rho)
+
+
+def three_dof_physics(p: GaviaParams) -> HullPhysics:
+    """The 3-DOF derivation's view of a 6-DOF hull (navfusion.model.geometry.HullPhysics):
+    the same geometry, mass, thrust law, drag, lift and fin figures; the spheroid added mass
+    scaled to the hull's own lateral added mass when that is set."""
+    scale = p.Y_vdot / _spheroid_added_mass(p.length, p.diameter, p.rho)["Y_vdot"]
+    return HullPhysics(
+        length=p.length, diameter=p.diameter, mass=p.mass,
+        thrust_coefficient=p.thrust_coefficient, nominal_rpm=p.design_rpm,
+        nominal_speed=p.design_speed, drag_coefficient=p.drag_coefficient, rho=p.rho,
+        gravity=p.gravity, buoyancy_excess=p.buoyancy_excess, x_g=p.x_g, z_g=p.z_g,
+        nose_length=p.nose_length, tail_length=p.tail_length,
+        tail_end_diameter=p.tail_end_diameter, cross_flow_cd=p.cross_flow_cd,
+        body_lift_coefficient=p.body_lift_coefficient, body_lift_cp=p.body_lift_cp,
+        fin_span=p.fin_span, fin_chord=p.fin_chord, fin_count=4,
+        fin_x_from_tail=p.fin_x_from_tail, fin_lift_slope=p.fin_lift_slope,
+        added_mass_scale=scale,
+    )  # fmt: skip
+
+
+def three_dof_truth(p: GaviaParams) -> ThreeDofParams:
+    """The 3-DOF model (observer paper eqs. 6-8) a 6-DOF hull implies, term by term
+    (navfusion.model.geometry.derive_three_dof; docs/currents.md sec. 1): what the
+    vehicles/NAME-3dof entries of the simulated vehicles hold."""
+    return derive_three_dof(three_dof_physics(p))
 
 
 def fin_roll_added_inertia(p: GaviaParams) -> float:
