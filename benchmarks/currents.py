@@ -1,7 +1,7 @@
 """Currents and model-aiding benchmark (issue 4's target tables).
 
-    python benchmarks/currents.py [--part tamar midwater tactical rls] [--seeds N]
-                                  [--json FILE]
+    python benchmarks/currents.py [--part tamar midwater tactical rls cross] [--seeds N]
+                                  [--cross SCENARIO ...] [--json FILE]
 
 - tamar: per run of tamar-runs through filters/full-estuary, SE (WVAM paper eq. 2) and
   std of the WVAM, observer and filter currents against the truth current, per NED axis,
@@ -23,6 +23,13 @@
   seeds.
 - rls: RLS over the first DVL-locked minutes of tamar-runs against the batch least-squares
   values of the same data, with the identification error.
+- cross: the vehicle zoo (issue 22). Per class (Gavia, REMUS-100-class, 600-class: the
+  descent scenario that flies it), the drift over the dvl_no_lock window with full whose
+  model is (a) the class's true 3-DOF model (vehicles/NAME-3dof, derived from its 6-DOF
+  truth), (b) the geometry prior of mission.toml [vehicle] alone and with on-line RLS
+  regularised by it (identify = "rls"), (c) another class's model, and full without any
+  model (no model velocity, WVAM or observer) for reference; forward and smoothed %DT with
+  the filter's own one-sigma at the window's end in %DT beside each.
 
 Figures are measured, never stored: rerun to check them. BLAS is held to one thread: the
 filter's matrices are small and threaded BLAS only contends for the cores.
@@ -328,9 +335,69 @@ def rls(out: dict, minutes: float = 5.0) -> None:
                   "rms_error": [float(x) for x in rms]}  # fmt: skip
 
 
+CROSS = {  # scenario flying each class -> the other class's model of case (c)
+    "midwater-dvl-loss": "remus100-3dof",
+    "remus100-descent": "gavia-3dof",
+    "remus600-descent": "remus100-3dof",
+}
+NO_MODEL = ("aiding.model_velocity", "aiding.wvam", "aiding.observer")
+
+
+def cross_cases(name: str, other: str) -> dict:
+    """The filters of a cross run of class ``name`` (see the module docstring)."""
+    base = load_filter("full")
+    return {
+        f"(a) true model {name}-3dof": base.with_aid("model_velocity", params=f"{name}-3dof"),
+        "(b) geometry prior": base.with_aid("model_velocity", params="geometry"),
+        "(b) geometry prior + RLS": base.with_aid(
+            "model_velocity", params="geometry", identify="rls"
+        ),
+        f"(c) other class {other}": base.with_aid("model_velocity", params=other),
+        "no model (full without model, WVAM, observer)": variant("full", NO_MODEL),
+    }
+
+
+def cross(out: dict, scenario: str, other: str) -> None:
+    mission = simulate(scenario)
+    name = mission.settings.vehicle.name
+    print(f"\ncross runs, {scenario} ({name}): drift over the dvl_no_lock window, %DT "
+          "forward / smoothed, [filter one-sigma %DT at the window's end]")  # fmt: skip
+    print("targets: (b) <= 1.0 / 0.5, (a) <= 0.5 / 0.2 where the scenario's information "
+          "allows; (c) never worse than no model")  # fmt: skip
+    rows = []
+    for label, config in cross_cases(name, other).items():
+        row: dict = {"case": label}
+        started = time.perf_counter()
+        try:
+            for smooth in (False, True):
+                sol = process(mission, config, smooth=smooth)
+                d = window_drift(sol)
+                key = "smoothed" if smooth else "forward"
+                row[key] = d["final_pct_dt"]
+                row[f"{key}_sigma"] = 100.0 * horizontal_sigma(sol, d["t_end"]) / d["distance_m"]
+                row["distance_m"], row["window_s"] = d["distance_m"], d["t_end"] - d["t_start"]
+        except Exception as exc:  # a refused model is a result of the comparison too
+            row["error"] = str(exc)
+            print(f"  {label:<46} refused: {exc}")
+            rows.append(row)
+            continue
+        row["run_time_s"] = time.perf_counter() - started
+        rows.append(row)
+        print(f"  {label:<46} {row['forward']:6.2f} / {row['smoothed']:6.2f}   "
+              f"[{row['forward_sigma']:.2f} / {row['smoothed_sigma']:.2f}]   "
+              f"({row['distance_m']:.0f} m in {row['window_s']:.0f} s; "
+              f"run {row['run_time_s']:.0f} s)")  # fmt: skip
+    out[f"cross {scenario}"] = rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", nargs="*", default=["tamar", "midwater", "tactical", "rls"])
+    parser.add_argument(
+        "--part", nargs="*", default=["tamar", "midwater", "tactical", "rls", "cross"]
+    )
+    parser.add_argument(
+        "--cross", nargs="*", default=list(CROSS), help="scenarios of the cross runs"
+    )
     parser.add_argument("--json", default=None)
     parser.add_argument("--seeds", type=int, default=12, help="seeds of the midwater campaigns")
     args = parser.parse_args()
@@ -357,6 +424,9 @@ def main() -> None:
         tamar(out)
     if "rls" in args.part:
         rls(out)
+    if "cross" in args.part:
+        for scenario in args.cross:
+            cross(out, scenario, CROSS.get(scenario, "gavia-3dof"))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=1, default=float)

@@ -23,7 +23,11 @@ as docs/currents.md section 1 derives Gavia's:
 [vehicle] table (length, diameter, mass; optionally fin area and count, propeller diameter,
 nominal rpm and speed, centre of gravity), filling the rest with empirical factors whose
 standard uncertainties (``FACTORS``) are propagated to the coefficients to first order
-(central differences): the prior's covariance.
+(central differences), plus an independent STRUCTURE_FRACTION of each coefficient for what
+the 3-DOF model lumps or leaves out (the cross terms of (v + x r)|v + x r|, stall, the
+shape of a real hull against the spheroid): the prior's covariance. Without that term the
+propagated covariance is singular (one factor moves several coefficients together, as
+X_wq = Z_wdot and X_vr = -Y_vdot) and would hold their relations exact.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from navfusion.model.hull import (
 from navfusion.model.three_dof import ThreeDofParams
 
 GRAVITY = 9.81  # m/s^2, flat-Earth dynamics as in the simulator
+STRUCTURE_FRACTION = 0.05  # independent doubt of each coefficient on the model's structure
 # profile of an unknown hull, as fractions of length / diameter (Gavia's: 0.25 m nose and
 # 0.55 m tail cone on 2.7 m, 0.06 m hub on 0.2 m)
 NOSE_FRACTION, TAIL_FRACTION, TAIL_END_RATIO = 0.25 / 2.7, 0.55 / 2.7, 0.3
@@ -322,8 +327,8 @@ def geometry_prior(vehicle: dict, factors: dict[str, Factor] | None = None) -> G
     -------
     GeometryPrior
         Nominal model (``derive_three_dof`` at the nominal factors) and the first-order
-        covariance J S J^T, S the diagonal of the factors' variances, J by central
-        differences of the coefficients, the thrust held at each perturbed hull's Xn.
+        covariance J S J^T + diag((STRUCTURE_FRACTION theta)^2), S the diagonal of the
+        factors' variances, J by central differences of the coefficients.
     """
     v = {k: vehicle.get(k) for k in GEOMETRY_KEYS}
     for key in ("length", "diameter", "mass"):
@@ -346,5 +351,5 @@ def geometry_prior(vehicle: dict, factors: dict[str, Factor] | None = None) -> G
         jac[:, j] = (ends[0][0] - ends[1][0]) / (2 * step)
         d_xn[j] = (ends[0][1] - ends[1][1]) / (2 * step)
     s2 = np.array([table[k].sigma ** 2 for k in used])
-    cov = (jac * s2) @ jac.T
+    cov = (jac * s2) @ jac.T + np.diag((STRUCTURE_FRACTION * params.theta) ** 2)
     return GeometryPrior(params.with_covariance(cov), cov, float(np.sqrt(d_xn**2 @ s2)), hull)

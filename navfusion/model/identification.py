@@ -128,40 +128,31 @@ def _rls(phi, y, valid, theta0, p0, forgetting):
 
 
 @njit(cache=True)
-def _rls_prior(phi, y, valid, theta0, info0, free, forgetting, noise_var):
-    """RLS regularised by a Gaussian prior N(theta0, info0^-1) on the ``free`` coefficients
-    (the others held at theta0), information form with stabilised forgetting:
+def _rls_prior(phi, y, valid, info0, forgetting, noise_var):
+    """RLS of z in y = phi^T z + e regularised by the Gaussian prior N(0, info0^-1),
+    information form with stabilised forgetting:
 
         R_k = lam R_(k-1) + (1 - lam) R_0 + x x^T / s^2,
-        r_k = lam r_(k-1) + (1 - lam) R_0 theta0 + x y'_k / s^2,   theta_k = R_k^-1 r_k,
+        r_k = lam r_(k-1) + x y_k / s^2,   z_k = R_k^-1 r_k,
 
-    the minimiser of sum_i lam^(k-i) (y_i - x_i^T theta)^2 / s^2 + (theta - theta0)^T R_0
-    (theta - theta0): the prior's weight never decays (Kulhavy & Zarrop 1993). With lam = 1
-    it is the exact Bayesian posterior mean. Returns the history, the a-priori errors and
-    R_n^-1, the posterior covariance of the free coefficients."""
+    the minimiser of sum_i lam^(k-i) (y_i - x_i^T z)^2 / s^2 + z^T R_0 z: the prior's weight
+    never decays (Kulhavy & Zarrop 1993). With lam = 1 it is the exact Bayesian posterior
+    mean. Returns the history of z, the a-priori errors and R_n^-1, the posterior
+    covariance."""
     n, m = phi.shape
-    idx = np.flatnonzero(free)
-    fixed = np.flatnonzero(~free)
-    theta = theta0.copy()
-    th0 = theta0[idx].copy()
+    z = np.zeros(m)
     R = info0.copy()
-    base = info0 @ th0
-    r = base.copy()
+    r = np.zeros(m)
     history = np.empty((n, m))
     error = np.full(n, np.nan)
     for k in range(n):
         if valid[k]:
-            x_all = phi[k]
-            e = y[k] - np.dot(x_all, theta)
-            x = x_all[idx]
-            y_free = y[k]
-            for j in fixed:
-                y_free -= x_all[j] * theta0[j]
+            x = phi[k]
+            error[k] = y[k] - np.dot(x, z)
             R = forgetting * R + (1.0 - forgetting) * info0 + np.outer(x, x) / noise_var
-            r = forgetting * r + (1.0 - forgetting) * base + x * (y_free / noise_var)
-            theta[idx] = np.linalg.solve(R, r)
-            error[k] = e
-        history[k] = theta
+            r = forgetting * r + x * (y[k] / noise_var)
+            z = np.linalg.solve(R, r)
+        history[k] = z
     return history, error, np.linalg.inv(R)
 
 
@@ -240,7 +231,7 @@ def rls_identify(
         inflated by 1/forgetting only while its trace is below its initial trace).
     prior_covariance : array, optional
         With a prior (this or ``template.covariance``): Bayesian RLS (``_rls_prior``) towards
-        ``theta0`` with that covariance (layout of ``theta``; coefficients of zero variance
+        ``theta0`` with that covariance (layout of ``theta``; directions of zero variance
         are held); each axis's equation-error variance from ``noise_std`` [m/s^2, scalar or
         per axis], else estimated from the data (``regression_noise``).
 
@@ -279,21 +270,25 @@ def _rls_with_prior(data, template, forgetting, start, prior, noise_std) -> RlsR
         a, b = offsets[axis], offsets[axis + 1]
         ok = data.valid & np.isfinite(y)
         block = cov[a:b, a:b]
-        free = np.diag(block) > 0.0
         var = noise[axis] ** 2 if np.isfinite(noise[axis]) else regression_noise(y, phi, ok)
         noise_out.append(np.sqrt(var))
-        if not free.any():  # every coefficient held by the prior
-            histories.append(np.tile(start[a:b], (len(y), 1)))
-            errors.append(np.where(ok, y - phi @ start[a:b], np.nan))
+        # theta = theta0 + V z over the prior's range (eigenvectors V of its covariance,
+        # z ~ N(0, diag(lambda))): directions of zero variance (symmetry zeros, exact
+        # relations) are held at the prior
+        lam, vec = np.linalg.eigh(block)
+        keep = lam > 1e-12 * max(float(lam.max()), 1e-300)
+        theta0 = start[a:b]
+        y0 = np.where(ok, y - np.where(ok[:, None], phi, 0.0) @ theta0, 0.0)
+        if not keep.any():  # every coefficient held by the prior
+            histories.append(np.tile(theta0, (len(y), 1)))
+            errors.append(np.where(ok, y0, np.nan))
             continue
-        info0 = np.linalg.inv(block[np.ix_(free, free)]) if free.any() else np.zeros((0, 0))
-        h, e, p_free = _rls_prior(
-            np.ascontiguousarray(phi), np.where(ok, y, 0.0), ok, start[a:b].copy(),
-            np.ascontiguousarray(info0), free, forgetting, var,
-        )  # fmt: skip
-        idx = a + np.flatnonzero(free)
-        posterior[np.ix_(idx, idx)] = p_free
-        histories.append(h)
+        basis = np.ascontiguousarray(vec[:, keep])
+        h, e, p_z = _rls_prior(
+            np.ascontiguousarray(phi @ basis), y0, ok, np.diag(1.0 / lam[keep]), forgetting, var
+        )
+        posterior[a:b, a:b] = basis @ p_z @ basis.T
+        histories.append(theta0 + h @ basis.T)
         errors.append(e)
     history = np.hstack(histories)
     source = "RLS regularised by the prior" + (f" ({template.source})" if template.source else "")

@@ -1,0 +1,118 @@
+"""A vehicle with geometry and no vehicles/ entry: `full` runs on its geometry prior, and
+`navfusion identify` writes a loadable entry with provenance and standard errors."""
+
+import logging
+import tomllib
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from navfusion.cli import app
+from navfusion.errors import MissionError
+from navfusion.io import load_mission, save_mission
+from navfusion.model import load_params
+from navfusion.sim.scenario import simulate
+
+# about five minutes of a REMUS-100-class vehicle, bottom-locked, with two turns
+SCENARIO = """
+name = "geometry-only"
+description = "short bottom-locked survey of a vehicle without a vehicles/ model entry"
+seed = 5
+[datum]
+lat = 41.5
+lon = -70.6
+[vehicle]
+name = "remus100"
+initial_depth = 30.0
+initial_speed = 1.5
+[sensors]
+imu = "imu-navigation"
+dvl = "dvl-1200khz"
+adcp = "dvl-1200khz"
+depth = "depth"
+gnss = ""
+[rates]
+dvl = 5.0
+adcp = 1.0
+depth = 2.0
+[current]
+speed = 0.2
+direction_deg = 60.0
+[seabed]
+depth = 40.0
+[[plan]]
+heading_deg = 0.0
+altitude = 10.0
+rpm = 1500
+duration = 60
+[[plan]]
+lawnmower = { origin = [100.0, 0.0], heading_deg = 90.0, lines = 2, spacing = 30.0, \
+length = 120.0, altitude = 10.0, rpm = 1500 }
+"""
+
+
+@pytest.fixture(scope="module")
+def mission_dir(tmp_path_factory):
+    """The simulated mission saved with its vehicle renamed to one without an entry."""
+    root = tmp_path_factory.mktemp("geometry")
+    scenario = root / "geometry-only.toml"
+    scenario.write_text(SCENARIO)
+    folder = save_mission(simulate(scenario), root / "mission", format="parquet")
+    settings = folder / "mission.toml"
+    text = settings.read_text()
+    assert 'name = "remus100"' in text
+    settings.write_text(text.replace('name = "remus100"', 'name = "newauv"', 1))
+    return folder
+
+
+def test_full_runs_on_the_geometry_prior(mission_dir, caplog):
+    from navfusion.pipeline import process
+
+    mission = load_mission(mission_dir)
+    assert mission.settings.vehicle.name == "newauv"
+    with caplog.at_level(logging.WARNING, logger="navfusion.aiding"):
+        sol = process(mission, "full")
+    assert any("geometry prior" in r.getMessage() for r in caplog.records)
+    assert sol.metrics["streams"]["model_velocity"]["used"] > 0
+    acc = sol.metrics["accuracy"]["whole_run"]
+    assert acc["final_pct_dt"] < 1.0  # bottom-locked throughout: the DVL carries it
+
+
+def test_without_geometry_the_missing_entry_is_reported(mission_dir, tmp_path):
+    from navfusion.pipeline import process
+
+    folder = tmp_path / "bare"
+    mission = load_mission(mission_dir)
+    save_mission(mission, folder, format="parquet")
+    settings = folder / "mission.toml"
+    doc = tomllib.loads(settings.read_text())
+    lines = [
+        line
+        for line in settings.read_text().splitlines()
+        if not line.startswith(("length", "diameter", "mass"))
+    ]
+    assert doc["vehicle"]["mass"] == 37.0
+    settings.write_text("\n".join(lines) + "\n")
+    with pytest.raises(MissionError, match="no such vehicles entry.*length, diameter and mass"):
+        process(load_mission(folder), "model-aided")
+
+
+def test_identify_writes_a_loadable_entry_with_provenance(mission_dir, tmp_path):
+    out = tmp_path / "newauv-3dof.toml"
+    result = CliRunner().invoke(app, ["identify", str(mission_dir), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "geometry prior" in result.output
+    params = load_params(out)
+    doc = tomllib.loads(out.read_text())
+    ident = doc["identification"]
+    assert "regularised by the prior" in ident["method"]
+    assert ident["mission"].endswith("mission") and ident["samples"] > 1000
+    assert ident["spans"] and all(b > a for a, b in ident["spans"])
+    assert doc["vehicle"]["name"] == "newauv"
+    # standard errors written and read back; damping kept negative
+    assert params.sigma is not None and np.all(params.sigma >= 0.0)
+    assert params.alpha[2] < 0 and params.beta[1] < 0 and params.gamma[1] < 0
+    # the surge, excited by every straight run, is identified: its doubt shrinks
+    prior = load_params(out).sigma  # written posterior
+    assert prior[2] < 0.5 * 0.0768  # the prior's a3 sigma (remus100-3dof alpha_sigma[2])
