@@ -54,7 +54,8 @@ length = 120.0, altitude = 10.0, rpm = 1500 }
 
 @pytest.fixture(scope="module")
 def mission_dir(tmp_path_factory):
-    """The simulated mission saved with its vehicle renamed to one without an entry."""
+    """The simulated mission saved with its vehicle renamed to one without an entry, its
+    geometry (written by the simulator) completed with the design point a user knows."""
     root = tmp_path_factory.mktemp("geometry")
     scenario = root / "geometry-only.toml"
     scenario.write_text(SCENARIO)
@@ -62,7 +63,9 @@ def mission_dir(tmp_path_factory):
     settings = folder / "mission.toml"
     text = settings.read_text()
     assert 'name = "remus100"' in text
-    settings.write_text(text.replace('name = "remus100"', 'name = "newauv"', 1))
+    text = text.replace('name = "remus100"', 'name = "newauv"', 1)
+    text = text.replace("mass = 37.0", "mass = 37.0\nnominal_rpm = 1500.0\nnominal_speed = 1.54", 1)
+    settings.write_text(text)
     return folder
 
 
@@ -71,12 +74,15 @@ def test_full_runs_on_the_geometry_prior(mission_dir, caplog):
 
     mission = load_mission(mission_dir)
     assert mission.settings.vehicle.name == "newauv"
+    assert mission.settings.vehicle.nominal_speed == 1.54
     with caplog.at_level(logging.WARNING, logger="navfusion.aiding"):
         sol = process(mission, "full")
     assert any("geometry prior" in r.getMessage() for r in caplog.records)
     assert sol.metrics["streams"]["model_velocity"]["used"] > 0
     acc = sol.metrics["accuracy"]["whole_run"]
-    assert acc["final_pct_dt"] < 1.0  # bottom-locked throughout: the DVL carries it
+    # measured 0.73 %DT (ins-dvl 0.29, the true model 0.30); a prior with the steady speed
+    # wrong (no design point: 34 %DT) fails this
+    assert np.isfinite(sol.solution["lat"]).all() and acc["final_pct_dt"] < 2.0
 
 
 def test_without_geometry_the_missing_entry_is_reported(mission_dir, tmp_path):
@@ -90,7 +96,7 @@ def test_without_geometry_the_missing_entry_is_reported(mission_dir, tmp_path):
     lines = [
         line
         for line in settings.read_text().splitlines()
-        if not line.startswith(("length", "diameter", "mass"))
+        if not line.startswith(("length", "diameter", "mass", "nominal"))
     ]
     assert doc["vehicle"]["mass"] == 37.0
     settings.write_text("\n".join(lines) + "\n")
