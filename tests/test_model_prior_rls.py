@@ -93,3 +93,36 @@ def test_stabilised_forgetting_keeps_the_prior_weight():
     assert result.params.sigma[9] == pytest.approx(0.5, rel=1e-6)
     excited = np.arange(truth.size) != 9
     np.testing.assert_allclose(result.params.theta[excited], truth[excited], atol=0.01)
+
+
+def test_straight_dvl_locked_runs_keep_the_damping_of_the_prior():
+    """Straight runs excite surge only: the prior-regularised RLS (gavia-3dof carries the
+    geometry prior's standard errors) keeps b2 and g2 at their prior, negative, so
+    require_damping passes; the surge drag is identified from the rpm steps."""
+    import pandas as pd
+
+    from navfusion.aiding import require_damping
+    from navfusion.aiding.model_velocity import rls_params
+    from navfusion.model import load_params, simulate_calm_water
+
+    prior = load_params("gavia-3dof")
+    assert prior.covariance is not None
+    truth = prior.with_theta(prior.theta * np.where(np.arange(23) == 2, 1.2, 1.0))
+    n = 3000
+    t = np.arange(n) * 0.1
+    rpm = np.where((t // 60) % 2 == 0, 650.0, 750.0)  # rpm steps on a straight line
+    zero = np.zeros(n)
+    theta = np.full(n, np.radians(1.0))
+    inputs = (t, rpm, theta, zero, zero, zero, zero)
+    u, v, w = simulate_calm_water(truth, *inputs)
+    noise = 0.003 * np.random.default_rng(2).standard_normal((3, n))
+    dvl = pd.DataFrame({"t": t, "vx": u + noise[0], "vy": v + noise[1], "vz": w + noise[2]})
+    params, result, _ = rls_params(prior, inputs, dvl, None, 1.0)
+    require_damping(params, "full.toml")
+    assert params.beta[1] == pytest.approx(prior.beta[1], rel=0.05)
+    assert params.gamma[1] == pytest.approx(prior.gamma[1], rel=0.05)
+    assert params.alpha[2] == pytest.approx(truth.alpha[2], rel=0.02)  # identified
+    assert "regularised by the prior" in params.source
+    # the same data without the prior (P0 = 1e8) fit noise in sway: b2 > 0 for this seed
+    plain, _, _ = rls_params(prior.with_theta(prior.theta), inputs, dvl, None, 1.0)
+    assert plain.beta[1] > 0.0

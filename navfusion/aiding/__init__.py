@@ -194,9 +194,13 @@ def require_damping(params, source) -> None:
 
     The quadratic damping a3 (u|u|), b2 (v|v|) and g2 (w|w|) of eqs. (6)-(8) are a
     hull's drag divided by its mass and are negative for every vehicle. Straight runs do
-    not excite sway and heave, and RLS then fits noise there: a coefficient of the wrong
-    sign makes the calm-water and water-forced models diverge, and their velocities
-    would reach the filter as absurd measurements.
+    not excite sway and heave, and RLS without a prior then fits noise there: a
+    coefficient of the wrong sign makes the calm-water and water-forced models diverge,
+    and their velocities would reach the filter as absurd measurements. A model with a
+    covariance (the geometry prior, an entry's standard errors) is identified by RLS
+    regularised by it, which keeps an unexcited axis at its prior (navfusion.model
+    .identification.rls_identify); this check then guards a prior that itself lacks
+    damping or data that truly contradict it.
     """
     alpha, beta, gamma = params.coefficients
     for name, value in (("a3 (u|u|)", alpha[2]), ("b2 (v|v|)", beta[1]), ("g2 (w|w|)", gamma[1])):
