@@ -91,3 +91,21 @@ def test_prior_of_a_bare_geometry_is_wider_and_still_damps():
     assert np.all(np.linalg.eigvalsh(bare.covariance) > -1e-12)
     with pytest.raises(ValueError, match="positive mass"):
         geometry_prior({"length": 1.6, "diameter": 0.19})
+
+
+@pytest.mark.parametrize("name", ["gavia", "remus100", "remus600"])
+def test_bare_priors_cover_each_class_truth(name):
+    """From length, diameter, mass and the logged cruise rpm alone, every coefficient of the
+    class's 3-DOF truth (derived from its 6-DOF entry) lies within 2 sigma of the prior, and
+    the prior cruises at the typical 1.7 m/s at that rpm."""
+    from navfusion.sim.vehicle import VehicleParams, three_dof_truth
+
+    hull = VehicleParams.load(name).hull
+    truth = three_dof_truth(hull)
+    prior = geometry_prior({"length": hull.length, "diameter": hull.diameter,
+                            "mass": hull.mass, "cruise_rpm": hull.design_rpm})  # fmt: skip
+    dev = np.abs(prior.params.theta - truth.theta)
+    assert np.all(dev <= 2.0 * prior.sigma + 1e-9), np.flatnonzero(dev > 2.0 * prior.sigma)
+    p = prior.params
+    speed = hull.design_rpm * np.sqrt(p.xn / (-p.alpha[2] * p.surge_mass))
+    assert speed == pytest.approx(1.7, rel=1e-9)

@@ -135,8 +135,15 @@ def vehicle_params(mission, config):
                 "and mass in mission.toml [vehicle]", column="vehicle",
             )  # fmt: skip
         source = "geometry prior of mission.toml [vehicle]"
+    keys = {k: getattr(vehicle, k) for k in GEOMETRY_KEYS if k in given}
+    try:  # the rpm the vehicle cruises at: the median of its log (a typical cruise speed
+        rpm = _rpm(mission)[1]  # then stands for a nominal speed the file does not give)
+        if (rpm > 0).any():
+            keys["cruise_rpm"] = float(np.median(rpm[rpm > 0]))
+    except MissionError:
+        pass
     try:
-        prior = geometry_prior({k: getattr(vehicle, k) for k in GEOMETRY_KEYS if k in given})
+        prior = geometry_prior(keys)
     except ValueError as err:
         raise MissionError(mission.path or "mission.toml", str(err), column="vehicle") from None
     _log.warning("%s: model %s", vehicle.name, source)

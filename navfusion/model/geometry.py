@@ -206,6 +206,9 @@ FACTORS = {
     "propeller_ratio": Factor(
         0.75, 0.15, "propeller diameter / hull diameter when the propeller is not given"),
     "speed_rel": Factor(0.0, 0.05, "relative error of the stated nominal speed"),
+    "cruise_speed": Factor(
+        1.7, 0.4, "m/s through water at the cruise rpm when no nominal speed is given: "
+        "typical AUV cruise (Gavia 2.04, REMUS 100 1.54, REMUS 600 1.8)"),
     "nose_fraction": Factor(NOSE_FRACTION, 0.04, "nose length / L of an unknown profile"),
     "tail_fraction": Factor(TAIL_FRACTION, 0.1, "tail cone length / L of an unknown profile"),
     "cross_flow_cd": Factor(1.1, 0.2, "cylinder cross-flow drag, subcritical (Hoerner 1965)"),
@@ -238,13 +241,26 @@ class GeometryPrior:
         return np.sqrt(np.diag(self.covariance))
 
 
+def _design_point(v: dict) -> tuple[float | None, str | None]:
+    """(rpm, where its speed comes from: "stated", "cruise" or None) of mission keys ``v``:
+    the nominal rpm, else the cruise rpm; its speed the nominal speed, else the typical
+    cruise speed (factor ``cruise_speed``); None without an rpm."""
+    rpm = v.get("nominal_rpm") if v.get("nominal_rpm") is not None else v.get("cruise_rpm")
+    if rpm is None:
+        return None, None
+    return rpm, "stated" if v.get("nominal_speed") is not None else "cruise"
+
+
 def _prior_hull(v: dict, f: dict, nominal: dict) -> HullPhysics:
     """The HullPhysics of mission keys ``v`` (GEOMETRY_KEYS) with factor values ``f``, the
     factors' nominal values ``nominal``."""
     length, diameter, mass = v["length"], v["diameter"], v["mass"]
-    rpm, speed = v.get("nominal_rpm"), v.get("nominal_speed")
-    if speed is not None:
-        speed = speed * (1.0 + f["speed_rel"])
+    rpm, source = _design_point(v)
+    speed = None
+    if source == "stated":
+        speed = v["nominal_speed"] * (1.0 + f["speed_rel"])
+    elif source == "cruise":
+        speed = f["cruise_speed"]  # a typical cruise at that rpm
     d_prop = v.get("propeller_diameter")
     drag = None
     if d_prop is not None or rpm is None or speed is None:
@@ -287,17 +303,19 @@ GEOMETRY_KEYS = (
     "length", "diameter", "mass", "fin_area", "fin_count", "propeller_diameter",
     "nominal_rpm", "nominal_speed", "cg",
 )  # fmt: skip
+PRIOR_KEYS = (*GEOMETRY_KEYS, "cruise_rpm")
 
 
 def _used_factors(v: dict) -> list[str]:
     """The factors a vehicle's keys leave to the prior (the others do not enter)."""
-    has_point = v.get("nominal_rpm") is not None and v.get("nominal_speed") is not None
+    _, source = _design_point(v)
+    has_point = source is not None
     has_prop = v.get("propeller_diameter") is not None
     used = ["nose_fraction", "tail_fraction", "cross_flow_cd", "body_lift_coefficient",
             "body_lift_cp", "added_mass_scale", "fin_lift_scale", "fin_x_fraction",
             "buoyancy_fraction"]  # fmt: skip
     if has_point:
-        used.append("speed_rel")
+        used.append("speed_rel" if source == "stated" else "cruise_speed")
     if has_prop or not has_point:
         used.append("thrust_kt")
         if not has_prop:
@@ -319,7 +337,10 @@ def geometry_prior(vehicle: dict, factors: dict[str, Factor] | None = None) -> G
         mission.toml [vehicle] keys: length, diameter [m], mass [kg] (required);
         fin_area [m^2, one fin], fin_count, propeller_diameter [m], nominal_rpm,
         nominal_speed [m/s through water at nominal_rpm], cg [x, y, z] [m, body FRD from
-        the centre of buoyancy] (optional; None or absent means unknown).
+        the centre of buoyancy] (optional; None or absent means unknown); cruise_rpm, the
+        rpm the vehicle usually runs at (e.g. the median of its log), which without a
+        nominal speed takes the typical cruise speed (factor ``cruise_speed``) as the
+        design point.
     factors : dict, optional
         Empirical factors overriding ``FACTORS`` entries.
 
@@ -330,7 +351,7 @@ def geometry_prior(vehicle: dict, factors: dict[str, Factor] | None = None) -> G
         covariance J S J^T + diag((STRUCTURE_FRACTION theta)^2), S the diagonal of the
         factors' variances, J by central differences of the coefficients.
     """
-    v = {k: vehicle.get(k) for k in GEOMETRY_KEYS}
+    v = {k: vehicle.get(k) for k in PRIOR_KEYS}
     for key in ("length", "diameter", "mass"):
         if not (v[key] is not None and float(v[key]) > 0.0):
             raise ValueError(f"a geometry prior needs a positive {key}")
