@@ -401,7 +401,7 @@ def identify(
     console.print(
         f"identified {v.name} from {len(spans)} bottom-locked span(s), "
         f"{identification['samples']} samples, prior: {identification['prior']} -> {path}",
-        highlight=False, soft_wrap=True,
+        highlight=False, soft_wrap=True, markup=False,
     )  # fmt: skip
     moved = np.abs(params.theta - prior.theta)
     if prior.sigma is not None:

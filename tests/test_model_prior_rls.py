@@ -120,9 +120,33 @@ def test_straight_dvl_locked_runs_keep_the_damping_of_the_prior():
     params, result, _ = rls_params(prior, inputs, dvl, None, 1.0)
     require_damping(params, "full.toml")
     assert params.beta[1] == pytest.approx(prior.beta[1], rel=0.05)
-    assert params.gamma[1] == pytest.approx(prior.gamma[1], rel=0.05)
+    assert params.gamma[1] == pytest.approx(prior.gamma[1], rel=0.1)
+    assert params.beta[5] < 0.0 and params.gamma[4] < 0.0  # lift keeps its sign
     assert params.alpha[2] == pytest.approx(truth.alpha[2], rel=0.02)  # identified
     assert "regularised by the prior" in params.source
     # the same data without the prior (P0 = 1e8) fit noise in sway: b2 > 0 for this seed
     plain, _, _ = rls_params(prior.with_theta(prior.theta), inputs, dvl, None, 1.0)
     assert plain.beta[1] > 0.0
+
+
+def test_a_signed_coefficient_pulled_across_zero_is_held_at_its_floor():
+    """Data that push the lift u v (beta6) positive: the posterior is conditioned on the
+    bound SIGNED_FLOOR x prior, the correlated coefficient moving with it (closed form of
+    Gaussian conditioning)."""
+    from navfusion.model.identification import SIGNED_FLOOR, signed_projection
+
+    prior = np.zeros(23)
+    prior[[2, 9, 13, 16, 19]] = -1.0
+    theta = prior.copy()
+    theta[13] = 0.3  # beta6 crossed zero
+    theta[12] = -0.2
+    cov = np.eye(23) * 0.01
+    cov[12, 13] = cov[13, 12] = 0.005  # beta5 correlated with beta6
+    got, got_cov = signed_projection(theta, cov, prior)
+    bound = SIGNED_FLOOR * -1.0
+    assert got[13] == pytest.approx(bound)
+    assert got[12] == pytest.approx(-0.2 + 0.5 * (bound - 0.3))  # P_56 / P_66 of the shift
+    assert got_cov[13, 13] == pytest.approx(0.0, abs=1e-15)
+    assert got_cov[12, 12] == pytest.approx(0.01 - 0.005**2 / 0.01)
+    untouched = np.setdiff1d(np.arange(23), [12, 13])
+    np.testing.assert_array_equal(got[untouched], theta[untouched])

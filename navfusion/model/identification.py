@@ -156,6 +156,56 @@ def _rls_prior(phi, y, valid, info0, forgetting, noise_var):
     return history, error, np.linalg.inv(R)
 
 
+# Coefficients whose sign the physics fixes (negative for every hull), by axis, in the
+# layout of each axis's coefficients: quadratic damping u|u|, v|v|, w|w| and the lift
+# against the cross flow u v, u w. The extension's terms come after, so the indices hold for
+# both kinds.
+SIGNED = ((2,), (1, 5), (1, 4))
+SIGNED_FLOOR = 0.1  # a signed coefficient keeps at least this fraction of its prior value
+
+
+def signed_projection(theta, covariance, prior_theta, kind: str = "linear"):
+    """Keep the physically signed coefficients (SIGNED) on the prior's side of zero.
+
+    Where the posterior mean of such a coefficient lies above SIGNED_FLOOR times its
+    (negative) prior value, the Gaussian posterior N(theta, P) is conditioned on the
+    coefficient equalling that bound: theta += P_:V P_VV^-1 (b - theta_V),
+    P -= P_:V P_VV^-1 P_V:, the maximum-probability projection of the estimate onto the
+    active constraints (Simon & Chia 2002), which moves the correlated coefficients of that
+    axis with it. Repeated while a bound is violated.
+
+    Parameters
+    ----------
+    theta, covariance : numpy.ndarray
+        Posterior mean and covariance (layout of ``ThreeDofParams.theta``).
+    prior_theta : numpy.ndarray
+        The prior's coefficients, which set the signs and the bounds.
+    kind : str
+
+    Returns
+    -------
+    (theta, covariance) : projected copies.
+    """
+    theta0 = np.array(theta, dtype=float)
+    cov0 = np.array(covariance, dtype=float)
+    theta, cov = theta0, cov0
+    offsets = np.concatenate([[0], np.cumsum(n_coefficients(kind))])
+    index = [int(offsets[a] + j) for a, js in enumerate(SIGNED) for j in js]
+    index = [i for i in index if prior_theta[i] < 0.0 and cov0[i, i] > 0.0]
+    bound = {i: SIGNED_FLOOR * prior_theta[i] for i in index}
+    active: list[int] = []
+    for _ in range(len(index)):
+        new = [i for i in index if i not in active and theta[i] > bound[i]]
+        if not new:
+            break
+        active += new  # condition the unprojected posterior on every active bound
+        gain = cov0[:, active] @ np.linalg.pinv(cov0[np.ix_(active, active)])
+        theta = theta0 + gain @ (np.array([bound[i] for i in active]) - theta0[active])
+        cov = cov0 - gain @ cov0[active, :]
+        cov = 0.5 * (cov + cov.T)
+    return theta, cov
+
+
 def _correlation_time(res: np.ndarray, max_lag: int = 100) -> float:
     """Integrated autocorrelation time 1 + 2 sum rho_k of residuals, summed while rho_k
     stays above 0.05 (Sokal's window): how many samples one independent one is worth."""
@@ -291,8 +341,9 @@ def _rls_with_prior(data, template, forgetting, start, prior, noise_std) -> RlsR
         histories.append(theta0 + h @ basis.T)
         errors.append(e)
     history = np.hstack(histories)
+    theta, posterior = signed_projection(history[-1], posterior, start, template.kind)
     source = "RLS regularised by the prior" + (f" ({template.source})" if template.source else "")
-    params = template.with_theta(history[-1]).with_covariance(posterior, source)
+    params = template.with_theta(theta).with_covariance(posterior, source)
     return RlsResult(data.t, history, np.column_stack(errors), params, np.array(noise_out))
 
 
