@@ -109,3 +109,20 @@ def test_bare_priors_cover_each_class_truth(name):
     p = prior.params
     speed = hull.design_rpm * np.sqrt(p.xn / (-p.alpha[2] * p.surge_mass))
     assert speed == pytest.approx(1.7, rel=1e-9)
+
+
+def test_mission_settings_take_the_optional_geometry_keys():
+    from navfusion.errors import MissionError
+    from navfusion.io.settings import validate_settings
+
+    base = {"datum": {"lat": 41.5, "lon": -70.6}}
+    vehicle = {"name": "x", "length": 1.6, "diameter": 0.19, "mass": 37.0, "fin_area": 0.007,
+               "fin_count": 4, "propeller_diameter": 0.14, "nominal_rpm": 1500,
+               "nominal_speed": 1.54, "cg": [0.0, 0.0, 0.02]}  # fmt: skip
+    s = validate_settings({**base, "vehicle": vehicle}, "mission.toml").vehicle
+    assert (s.fin_count, s.nominal_rpm, s.cg) == (4, 1500.0, (0.0, 0.0, 0.02))
+    prior = geometry_prior({k: getattr(s, k) for k in s.model_fields_set})
+    assert prior.params.xn == pytest.approx(0.3 * 1025 * 0.14**4 / 3600)  # propeller law
+    for bad in ({"cg": [0.0, 0.02]}, {"fin_count": 0}, {"nominal_speed": -1.0}):
+        with pytest.raises(MissionError):
+            validate_settings({**base, "vehicle": {**vehicle, **bad}}, "mission.toml")
