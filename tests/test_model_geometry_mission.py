@@ -122,3 +122,25 @@ def test_identify_writes_a_loadable_entry_with_provenance(mission_dir, tmp_path)
     # the surge, excited by every straight run, is identified: its doubt shrinks
     prior = load_params(out).sigma  # written posterior
     assert prior[2] < 0.5 * 0.0768  # the prior's a3 sigma (remus100-3dof alpha_sigma[2])
+
+
+def test_an_entry_made_for_another_size_is_named(mission_dir, tmp_path, caplog):
+    """The issue's user: a 1.33 m REMUS 100 named "remus100" gets the 1.6 m class's entry,
+    and the log says the entry was made for another length and mass."""
+    import shutil
+
+    from navfusion.aiding import vehicle_params
+    from navfusion.filter.config import load_filter
+
+    folder = tmp_path / "short"
+    shutil.copytree(mission_dir, folder)
+    settings = folder / "mission.toml"
+    text = settings.read_text().replace('name = "newauv"', 'name = "remus100"', 1)
+    text = text.replace("length = 1.6", "length = 1.33", 1).replace("mass = 37.0", "mass = 30.48")
+    settings.write_text(text)
+    with caplog.at_level(logging.WARNING, logger="navfusion.aiding"):
+        params = vehicle_params(load_mission(folder), load_filter("model-aided"))
+    assert params.source.endswith("remus100-3dof.toml")
+    messages = " ".join(r.getMessage() for r in caplog.records)
+    assert "length = 1.33" in messages and "made for 1.6" in messages
+    assert "mass = 30.48" in messages and "diameter" not in messages

@@ -102,9 +102,11 @@ def vehicle_params(mission, config):
     """The 3-DOF model of the mission's vehicle: the vehicles/ entry (``_vehicle_entry``),
     else the geometry prior of mission.toml [vehicle] (navfusion.model.geometry
     .geometry_prior: length, diameter and mass given in the file, the optional keys used
-    when present) when the filter asks for it (``params = "geometry"``) or names no entry
-    and vehicles/NAME-3dof does not exist. The model's ``source`` says which, and the choice
-    is logged (logger navfusion.aiding: WARNING for a prior, INFO for an entry)."""
+    when present, the median logged rpm as the cruise rpm) when the filter asks for it
+    (``params = "geometry"``) or names no entry and vehicles/NAME-3dof does not exist. The
+    model's ``source`` says which, and the choice is logged (logger navfusion.aiding:
+    WARNING for a prior, INFO for an entry, WARNING when the entry's [vehicle] length,
+    diameter or mass differs from the mission's by > 5 %)."""
     from navfusion.model import load_params
     from navfusion.model.geometry import GEOMETRY_KEYS, geometry_prior
 
@@ -126,6 +128,14 @@ def vehicle_params(mission, config):
         else:
             params = load_params(path)
             _log.info("%s: model from %s", vehicle.name, path)
+            entry = read_toml(path).get("vehicle", {})
+            for key in ("length", "diameter", "mass"):
+                ours, theirs = getattr(vehicle, key), entry.get(key)
+                if key in given and theirs and abs(ours / theirs - 1.0) > 0.05:
+                    _log.warning(
+                        "%s: mission.toml [vehicle] %s = %g, the model %s was made for %g",
+                        vehicle.name, key, ours, path.name, theirs,
+                    )  # fmt: skip
             return params
         source = f"geometry prior of mission.toml [vehicle] (no vehicles/{name} entry)"
     else:
