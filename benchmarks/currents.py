@@ -27,7 +27,8 @@
   descent scenario that flies it), the drift over the dvl_no_lock window with full whose
   model is (a) the class's true 3-DOF model (vehicles/NAME-3dof, derived from its 6-DOF
   truth), (b) the geometry prior of mission.toml [vehicle] alone and with on-line RLS
-  regularised by it (identify = "rls"), (c) another class's model, and full without any
+  regularised by it (identify = "rls"; also without the WVAM and observer currents, which
+  take the model before identification), (c) another class's model, and full without any
   model (no model velocity, WVAM or observer) for reference; forward and smoothed %DT with
   the filter's own one-sigma at the window's end in %DT beside each.
 
@@ -352,6 +353,10 @@ def cross_cases(name: str, other: str) -> dict:
         "(b) geometry prior + RLS": base.with_aid(
             "model_velocity", params="geometry", identify="rls"
         ),
+        # WVAM and the observer take the model before identification: without them
+        "(b) prior + RLS, no WVAM/observer": variant(
+            "full", ("aiding.wvam", "aiding.observer")
+        ).with_aid("model_velocity", params="geometry", identify="rls"),
         f"(c) other class {other}": base.with_aid("model_velocity", params=other),
         "no model (full without model, WVAM, observer)": variant("full", NO_MODEL),
     }
