@@ -142,5 +142,5 @@ def test_an_entry_made_for_another_size_is_named(mission_dir, tmp_path, caplog):
         params = vehicle_params(load_mission(folder), load_filter("model-aided"))
     assert params.source.endswith("remus100-3dof.toml")
     messages = " ".join(r.getMessage() for r in caplog.records)
-    assert "length = 1.33" in messages and "made for 1.6" in messages
-    assert "mass = 30.48" in messages and "diameter" not in messages
+    assert "length = 1.33 (the model's 1.6)" in messages and "another vehicle" in messages
+    assert "mass = 30.48 (the model's 37)" in messages and "diameter" not in messages

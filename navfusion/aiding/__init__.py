@@ -129,13 +129,15 @@ def vehicle_params(mission, config):
             params = load_params(path)
             _log.info("%s: model from %s", vehicle.name, path)
             entry = read_toml(path).get("vehicle", {})
-            for key in ("length", "diameter", "mass"):
-                ours, theirs = getattr(vehicle, key), entry.get(key)
-                if key in given and theirs and abs(ours / theirs - 1.0) > 0.05:
-                    _log.warning(
-                        "%s: mission.toml [vehicle] %s = %g, the model %s was made for %g",
-                        vehicle.name, key, ours, path.name, theirs,
-                    )  # fmt: skip
+            differ = [
+                f"{key} = {getattr(vehicle, key):g} (the model's {entry[key]:g})"
+                for key in ("length", "diameter", "mass")
+                if key in given and entry.get(key)
+                and abs(getattr(vehicle, key) / entry[key] - 1.0) > 0.05
+            ]  # fmt: skip
+            if differ:
+                _log.warning("%s: mission.toml [vehicle] %s: %s was made for another vehicle",
+                             vehicle.name, ", ".join(differ), path.name)  # fmt: skip
             return params
         source = f"geometry prior of mission.toml [vehicle] (no vehicles/{name} entry)"
     else:
