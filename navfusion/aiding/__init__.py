@@ -6,6 +6,7 @@ filter TOML.
 
 from __future__ import annotations
 
+import logging
 from functools import lru_cache
 
 import numpy as np
@@ -32,6 +33,8 @@ from navfusion.errors import MissionError
 from navfusion.filter.config import FilterConfig
 from navfusion.filter.states import StateLayout
 from navfusion.sensor_specs import load_sensor
+
+_log = logging.getLogger(__name__)
 
 
 def _dvl(df, mission, config, layout):
@@ -90,19 +93,80 @@ def _adcp(df, mission, config, layout):
     )  # fmt: skip
 
 
+GEOMETRY_PRIOR = "geometry"  # model_velocity.params naming the geometry prior itself
+
+
 def _vehicle_entry(mission, config) -> str:
     """The vehicles/ entry (or TOML path) of the model: the filter's
-    ``model_velocity.params``, else vehicles/NAME-3dof for mission.toml [vehicle] name."""
+    ``model_velocity.params``, else vehicles/NAME-3dof for mission.toml [vehicle] name;
+    ``params = "geometry"`` (GEOMETRY_PRIOR) names the geometry prior instead of an entry."""
     aid = config.aiding.model_velocity
     name = aid.params if aid is not None else None
     return name or f"{mission.settings.vehicle.name}-3dof"
 
 
 def vehicle_params(mission, config):
-    """The 3-DOF model of the mission's vehicle (``_vehicle_entry``)."""
+    """The 3-DOF model of the mission's vehicle: the vehicles/ entry (``_vehicle_entry``),
+    else the geometry prior of mission.toml [vehicle] (navfusion.model.geometry
+    .geometry_prior: length, diameter and mass given in the file, the optional keys used
+    when present, the median logged rpm as the cruise rpm) when the filter asks for it
+    (``params = "geometry"``) or names no entry and vehicles/NAME-3dof does not exist. The
+    model's ``source`` says which, and the choice is logged (logger navfusion.aiding:
+    WARNING for a prior, INFO for an entry, WARNING when the entry's [vehicle] length,
+    diameter or mass differs from the mission's by > 5 %)."""
     from navfusion.model import load_params
+    from navfusion.model.geometry import GEOMETRY_KEYS, geometry_prior
 
-    return load_params(_vehicle_entry(mission, config))
+    name = _vehicle_entry(mission, config)
+    aid = config.aiding.model_velocity
+    vehicle = mission.settings.vehicle
+    given = vehicle.model_fields_set
+    has_geometry = {"length", "diameter", "mass"} <= given
+    if name != GEOMETRY_PRIOR:
+        try:
+            path = entry_path("vehicles", name)
+        except MissionError as exc:
+            if (aid is not None and aid.params) or not has_geometry:
+                raise MissionError(
+                    exc.file, f"{exc.message}; or give length, diameter and mass in "
+                    "mission.toml [vehicle] for a model from the vehicle's geometry",
+                    column=exc.column,
+                ) from None  # fmt: skip
+        else:
+            params = load_params(path)
+            _log.info("%s: model from %s", vehicle.name, path)
+            entry = read_toml(path).get("vehicle", {})
+            differ = [
+                f"{key} = {getattr(vehicle, key):g} (the model's {entry[key]:g})"
+                for key in ("length", "diameter", "mass")
+                if key in given and entry.get(key)
+                and abs(getattr(vehicle, key) / entry[key] - 1.0) > 0.05
+            ]  # fmt: skip
+            if differ:
+                _log.warning("%s: mission.toml [vehicle] %s: %s was made for another vehicle",
+                             vehicle.name, ", ".join(differ), path.name)  # fmt: skip
+            return params
+        source = f"geometry prior of mission.toml [vehicle] (no vehicles/{name} entry)"
+    else:
+        if not has_geometry:
+            raise MissionError(
+                mission.path or "mission.toml", 'params = "geometry" needs length, diameter '
+                "and mass in mission.toml [vehicle]", column="vehicle",
+            )  # fmt: skip
+        source = "geometry prior of mission.toml [vehicle]"
+    keys = {k: getattr(vehicle, k) for k in GEOMETRY_KEYS if k in given}
+    try:  # the rpm the vehicle cruises at: the median of its log (a typical cruise speed
+        rpm = _rpm(mission)[1]  # then stands for a nominal speed the file does not give)
+        if (rpm > 0).any():
+            keys["cruise_rpm"] = float(np.median(rpm[rpm > 0]))
+    except MissionError:
+        pass
+    try:
+        prior = geometry_prior(keys)
+    except ValueError as err:
+        raise MissionError(mission.path or "mission.toml", str(err), column="vehicle") from None
+    _log.warning("%s: model %s", vehicle.name, source)
+    return prior.params.with_covariance(prior.covariance, source)
 
 
 def _rpm(mission):
@@ -156,9 +220,13 @@ def require_damping(params, source) -> None:
 
     The quadratic damping a3 (u|u|), b2 (v|v|) and g2 (w|w|) of eqs. (6)-(8) are a
     hull's drag divided by its mass and are negative for every vehicle. Straight runs do
-    not excite sway and heave, and RLS then fits noise there: a coefficient of the wrong
-    sign makes the calm-water and water-forced models diverge, and their velocities
-    would reach the filter as absurd measurements.
+    not excite sway and heave, and RLS without a prior then fits noise there: a
+    coefficient of the wrong sign makes the calm-water and water-forced models diverge,
+    and their velocities would reach the filter as absurd measurements. A model with a
+    covariance (the geometry prior, an entry's standard errors) is identified by RLS
+    regularised by it, which keeps an unexcited axis at its prior (navfusion.model
+    .identification.rls_identify); this check then guards a prior that itself lacks
+    damping or data that truly contradict it.
     """
     alpha, beta, gamma = params.coefficients
     for name, value in (("a3 (u|u|)", alpha[2]), ("b2 (v|v|)", beta[1]), ("g2 (w|w|)", gamma[1])):
@@ -194,20 +262,25 @@ def _kinematics(mission, config, imu, gyro, accel, inputs):
 
 def _mass_ratios(mission, config, params) -> tuple[float, float, float]:
     """(m / m_x, m / m_y, m / m_z) of the force balance from the vehicle entry's [vehicle]
-    table: mass over the model's surge mass (1 without a mass: X_udot is about 1 % of m
-    for a slender hull), and mass over m - Y_vdot and m - Z_wdot from ``sway_mass`` and
-    ``heave_mass`` if given, else the prolate spheroid of its length and diameter
-    (Fossen 2011 ch. 6, Lamb's k-factor); 0 (that axis stays calm-water) without them."""
-    vehicle = read_toml(entry_path("vehicles", _vehicle_entry(mission, config))).get("vehicle", {})
+    table (mission.toml [vehicle] for a geometry prior, which has no entry): mass over the
+    model's surge mass (1 without a mass: X_udot is about 1 % of m for a slender hull), and
+    mass over m - Y_vdot and m - Z_wdot from ``sway_mass`` and ``heave_mass`` if given, else
+    the prolate spheroid of its length and diameter (navfusion.model.hull, Fossen 2011 ch. 6,
+    Lamb's k-factor); 0 (that axis stays calm-water) without them."""
+    try:
+        path = entry_path("vehicles", _vehicle_entry(mission, config))
+        vehicle = read_toml(path).get("vehicle", {})
+    except MissionError:  # the geometry prior (vehicle_params): the mission's own geometry
+        s = mission.settings.vehicle
+        vehicle = {"mass": s.mass, "length": s.length, "diameter": s.diameter}
     mass = vehicle.get("mass")
     if not mass:
         return 1.0, 0.0, 0.0
     masses = [vehicle.get("sway_mass"), vehicle.get("heave_mass")]
     if None in masses and vehicle.get("length") and vehicle.get("diameter"):
-        from navfusion.sim.vehicle import GaviaParams, spheroid_added_mass  # the hull's physics
+        from navfusion.model.hull import spheroid_added_mass  # the hull's physics
 
-        hull = GaviaParams(length=vehicle["length"], diameter=vehicle["diameter"], mass=mass)
-        added = spheroid_added_mass(hull)
+        added = spheroid_added_mass(vehicle["length"], vehicle["diameter"])
         masses = [m if m is not None else mass - added[key]
                   for m, key in zip(masses, ("Y_vdot", "Z_wdot"), strict=True)]  # fmt: skip
     return (float(mass) / params.surge_mass,
