@@ -39,29 +39,34 @@ def test_inflate_along_makes_the_innovation_a_one_sigma_event_along_it():
     assert np.all(np.linalg.eigvalsh(P2) > 0)
 
 
-def test_run_agreement_rejects_a_lone_outlier_and_carries_members_by_the_corrections():
+def test_run_agreement_follows_the_runs_trend_and_rejects_a_lone_outlier():
+    """Three refused fixes 10 s apart drifting 0.1 m/s north-east (an INS with a velocity
+    error): a fourth on the same trend agrees with all three, a multipath fix 80 m off
+    agrees with none, and corrections fed back since are carried into the members."""
     n = 4
     H = np.zeros((2, n))
     H[0, 0] = H[1, 1] = 1.0
-    S = np.eye(2) * 4.0
-    run_nu, run_R, run_dx = np.zeros((8, 3)), np.zeros((8, 3, 3)), np.zeros((8, n))
-    good = np.array([[10.0, 5.0], [11.0, 4.5], [10.5, 5.5]])
+    R = np.eye(2) * 1.0
+    run_nu, run_t = np.zeros((8, 3)), np.zeros(8)
+    run_R, run_dx = np.zeros((8, 3, 3)), np.zeros((8, n))
+    good = np.array([[10.0, 5.0], [11.1, 5.4], [11.9, 6.1]])
     for k, g in enumerate(good):
-        run_nu[k, :2] = g
-        run_R[k, :2, :2] = np.eye(2) * 4.0
+        run_nu[k, :2], run_t[k] = g, 10.0 * k
+        run_R[k, :2, :2] = R
     cum = np.zeros(n)
     consensus = np.empty(2)
     threshold = chi2.ppf(0.999, 2)
-    agree = run_agreement(np.array([10.2, 5.1]), S, H, cum, run_nu, run_R, run_dx, 3,
-                          threshold, consensus)  # fmt: skip
-    assert agree == 3
-    np.testing.assert_allclose(consensus, (good.sum(axis=0) + [10.2, 5.1]) / 4)
-    assert run_agreement(np.array([80.0, -40.0]), S, H, cum, run_nu, run_R, run_dx, 3,
-                         threshold, consensus) == 0  # fmt: skip
-    # after the filter moved north by 10 m, a new fix 10 m closer agrees with the old ones
+    args = (cum, run_nu, run_t, run_R, run_dx, 3, threshold, consensus)
+    assert run_agreement(np.array([13.1, 6.4]), 30.0, R, H, *args) == 3
+    # the trend's value at 30 s: Theil-Sen slopes (median of pairwise) and median intercept
+    slope = np.median([(good[j] - good[i]) / (10.0 * (j - i))
+                       for i in range(3) for j in range(i + 1, 3)], axis=0)  # fmt: skip
+    icept = np.median(good - slope * (10.0 * np.arange(3))[:, None], axis=0)
+    np.testing.assert_allclose(consensus, icept + slope * 30.0)
+    assert run_agreement(np.array([80.0, -40.0]), 30.0, R, H, *args) == 0
+    # after the filter moved north by 10 m, a fix 10 m further south is on the same trend
     cum[0] = 10.0
-    assert run_agreement(np.array([0.3, 5.0]), S, H, cum, run_nu, run_R, run_dx, 3,
-                         threshold, consensus) == 3  # fmt: skip
+    assert run_agreement(np.array([3.1, 6.4]), 30.0, R, H, *args) == 3
     assert agreement_needed(4) == 2 and agreement_needed(25) == 12 and agreement_needed(1) == 1
 
 
