@@ -246,7 +246,53 @@ def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
         metrics["accuracy"]["currents"] = currents_report(mission, table, currents)
     if mission.path is not None:
         metrics["mission"] = str(Path(mission.path).resolve())
+    factor = metrics["adaptation"].get("model_velocity", {}).get("sigma_factor_median")
+    if factor is not None and factor >= MODEL_INCONSISTENT_FACTOR:
+        return _without_model(mission, config, metrics, factor, smooth, rate_hz, progress,
+                              debug, threads)  # fmt: skip
     return Solution(table, metrics, currents, sigmas, innovations)
+
+
+MODEL_AIDS = ("model_velocity", "wvam", "observer")  # the aids that read the vehicle model
+# the model's innovations say its sigma is this many times what it claims: the model is
+# not this vehicle's (another class, a wrong entry), and the run is redone without it
+MODEL_INCONSISTENT_FACTOR = 3.0
+
+
+def _without_model(mission, config, metrics, factor, smooth, rate_hz, progress, debug,
+                   threads) -> Solution:  # fmt: skip
+    """The run again without the vehicle model's aids, which are refused whole as
+    ``model_inconsistent``.
+
+    The model-velocity stream's online noise scale (filter.loop.fuse) settles where its
+    innovations are consistent: a true model's factor on its sigma stays near 1 (1.0 on
+    remus100-descent with its own model), another class's climbs to the cap (10 with
+    Gavia's model on the REMUS 100). Past MODEL_INCONSISTENT_FACTOR the model is not the
+    vehicle's, and a filter that kept it would be worse than one without it; WVAM and the
+    observer, which read the same model, go with it.
+    """
+    aiding = config.aiding.model_copy(update=dict.fromkeys(MODEL_AIDS))
+    states = config.states.model_copy(update={"model_bias": None})
+    stripped = config.model_copy(update={"aiding": aiding, "states": states})
+    solution = _process(mission, stripped, smooth, rate_hz, progress, debug, threads)
+    for name in MODEL_AIDS:
+        if name in metrics["streams"]:
+            rows = metrics["streams"][name]["rows"]
+            solution.metrics["streams"][name] = {
+                "rows": rows, "used": 0, "refused": {"model_inconsistent": rows},
+                "outside_span": 0,
+            }  # fmt: skip
+    solution.metrics["model_integrity"] = {
+        "verdict": "refused",
+        "model_sigma_factor": factor,
+        "threshold": MODEL_INCONSISTENT_FACTOR,
+        "message": (
+            f"the vehicle model's velocities disagree with the DVL and ADCP: its innovations "
+            f"are {factor:.1f}x what its sigma allows, so the model is not this vehicle's; "
+            "the run was redone without model aiding, WVAM and the observer"
+        ),
+    }
+    return solution
 
 
 def _adaptation(inn: pd.DataFrame, q_scale_e: np.ndarray) -> dict:

@@ -202,3 +202,68 @@ def test_fixes_that_jump_back_are_flagged_by_the_forward_smoothed_check(locked_m
     assert check["outside_fraction"] > 0.1 and check["max_disagreement_m"] > 20.0
     windows = sol.metrics["consistency"]["nis_windows"]
     assert set(windows) >= {"dvl", "depth"} and windows["depth"]["above_band"] == 0
+
+
+MODEL_SCENARIO = """
+name = "model-integrity"
+description = "a REMUS-100-class vehicle bottom-locked, to judge a vehicle model against"
+seed = 9
+[datum]
+lat = 41.5
+lon = -70.6
+[vehicle]
+name = "remus100"
+initial_depth = 30.0
+initial_speed = 1.5
+[sensors]
+imu = "imu-navigation"
+dvl = "dvl-1200khz"
+adcp = "dvl-1200khz"
+depth = "depth"
+gnss = ""
+[rates]
+dvl = 5.0
+adcp = 1.0
+depth = 2.0
+[current]
+speed = 0.2
+direction_deg = 60.0
+[seabed]
+depth = 40.0
+[[plan]]
+heading_deg = 0.0
+altitude = 10.0
+rpm = 1500
+duration = 60
+[[plan]]
+lawnmower = { origin = [100.0, 0.0], heading_deg = 90.0, lines = 2, spacing = 30.0, \
+length = 120.0, altitude = 10.0, rpm = 1500 }
+"""
+
+
+def test_another_vehicles_model_is_refused_and_the_run_done_without_it(tmp_path):
+    """Gavia's model on a REMUS 100: its velocities disagree with the DVL, its sigma
+    factor climbs past MODEL_INCONSISTENT_FACTOR, the model's aids are refused whole
+    (model_inconsistent) and the result equals the same filter without them; the
+    vehicle's own model is kept."""
+    from navfusion.filter.config import load_filter
+    from navfusion.pipeline import MODEL_AIDS, MODEL_INCONSISTENT_FACTOR
+    from navfusion.sim.scenario import simulate
+
+    path = tmp_path / "model-integrity.toml"
+    path.write_text(MODEL_SCENARIO)
+    mission = simulate(path)
+    full = load_filter("full")
+    own = process(mission, filter=full.with_aid("model_velocity", params="remus100-3dof"))
+    assert "model_integrity" not in own.metrics
+    factor = own.metrics["adaptation"]["model_velocity"]["sigma_factor_median"]
+    assert factor < MODEL_INCONSISTENT_FACTOR
+    wrong = process(mission, filter=full.with_aid("model_velocity", params="gavia-3dof"))
+    verdict = wrong.metrics["model_integrity"]
+    assert verdict["verdict"] == "refused" and verdict["model_sigma_factor"] >= 3.0
+    mv = wrong.metrics["streams"]["model_velocity"]
+    assert mv["used"] == 0 and mv["refused"] == {"model_inconsistent": mv["rows"]}
+    aiding = full.aiding.model_copy(update=dict.fromkeys(MODEL_AIDS))
+    states = full.states.model_copy(update={"model_bias": None})
+    without = process(mission, filter=full.model_copy(update={"aiding": aiding, "states": states}))
+    np.testing.assert_allclose(wrong.solution["north"], without.solution["north"], atol=1e-9)
