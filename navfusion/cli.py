@@ -1,8 +1,16 @@
-"""The ``navfusion`` command line: thin wrappers over the library, no logic of its own."""
+"""The ``navfusion`` command line: thin wrappers over the library, no logic of its own.
+
+Exit status: 0 done; 2 an error the input or the options caused (one line on stderr:
+a MissionError, an unreadable or unwritable path, a filter that diverged); 3 ``process
+--strict`` with a verdict (navfusion.verdicts); 1 an internal error (a bug: one line, and
+``navfusion --debug ...`` shows its traceback). Console text is never read as markup, so
+``[deg]`` and paths with brackets print as they are.
+"""
 
 from __future__ import annotations
 
 import functools
+import math
 import time
 from pathlib import Path
 from typing import Annotated
@@ -10,6 +18,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 from rich.table import Table
+from rich.text import Text
 
 from navfusion.errors import MissionError
 
@@ -17,23 +26,83 @@ app = typer.Typer(
     help="AUV navigation: simulate missions, validate logs, process them with an error-state EKF.",
     no_args_is_help=True,
     add_completion=False,
+    rich_markup_mode=None,
 )
-console = Console()
-err_console = Console(stderr=True)
+# markup=False: brackets in messages, help and paths ([deg], [dvl], /data/[x]) are text
+console = Console(markup=False, highlight=False)
+err_console = Console(stderr=True, markup=False, highlight=False)
+EXIT_USAGE = 2  # an error the user can fix
+EXIT_VERDICT = 3  # process --strict and a verdict
+_state = {"debug": False}
+
+
+@app.callback()
+def _main(
+    debug: Annotated[
+        bool, typer.Option("--debug", help="Show the traceback of an error (before the command).")
+    ] = False,
+) -> None:
+    """AUV navigation: simulate missions, validate logs, process them with an error-state EKF."""
+    _state["debug"] = debug
+
+
+def _error_line(message: str) -> None:
+    err_console.print(Text.assemble(("error: ", "bold red"), message), soft_wrap=True)
+
+
+def _user_error(exc: BaseException) -> str | None:
+    """The one line for an error the input or options caused, else None (a bug)."""
+    import numpy as np
+
+    from navfusion.filter.health import CovarianceError
+
+    if isinstance(exc, MissionError):
+        return str(exc)
+    if isinstance(exc, CovarianceError):
+        return f"the filter diverged: {exc}"
+    if isinstance(exc, np.linalg.LinAlgError):
+        return (f"the filter diverged: a covariance matrix is not positive definite "
+                f"({exc}); run `navfusion --debug process --debug` to find the epoch and "
+                f"the update")  # fmt: skip
+    if isinstance(exc, OSError):
+        where = f"{exc.filename}: " if exc.filename else ""
+        return f"{where}{exc.strerror or exc}"
+    return None
 
 
 def _reports_errors(fn):
-    """Turn a MissionError into one clear line on stderr and exit status 2."""
+    """Turn an error the user caused into one line on stderr and exit status 2, any other
+    into one line and exit status 1; ``navfusion --debug`` re-raises (the traceback)."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
-        except MissionError as exc:
-            err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
-            raise typer.Exit(code=2) from None
+        except (typer.Exit, typer.Abort, KeyboardInterrupt):
+            raise
+        except Exception as exc:
+            if _state["debug"]:
+                raise
+            line = _user_error(exc)
+            if line is None:
+                _error_line(f"internal error {type(exc).__name__}: {exc} (a bug; "
+                            f"`navfusion --debug ...` shows the traceback)")  # fmt: skip
+                raise typer.Exit(code=1) from None
+            _error_line(line)
+            raise typer.Exit(code=EXIT_USAGE) from None
 
     return wrapper
+
+
+def _check_rate(rate: float | None) -> None:
+    if rate is not None and not (math.isfinite(rate) and 0 < rate <= 10_000):
+        raise MissionError("--rate", f"expected an output rate in Hz above 0 and at most "
+                           f"10000, got {rate!r}")  # fmt: skip
+
+
+def _check_choice(option: str, value: str, allowed) -> None:
+    if value not in allowed:
+        raise MissionError(option, f"expected one of {', '.join(allowed)}, got {value!r}")
 
 
 def _print_table(df, title: str) -> None:
@@ -71,7 +140,10 @@ def validate(
     """Check a mission folder against the format and print a summary per stream."""
     from navfusion.io import load_mission, summarize
 
-    _print_table(summarize(load_mission(mission)), f"{mission}: valid")
+    loaded = load_mission(mission)
+    _print_table(summarize(loaded), f"{mission}: valid")
+    for line in loaded.intake.lines():
+        console.print(line, soft_wrap=True)
 
 
 @app.command()
@@ -92,19 +164,39 @@ def process(
         int | None,
         typer.Option(min=1, help="Threads for the smoother's replay (default: one per CPU)."),
     ] = None,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="Exit with status 3 when a stream has a verdict.")
+    ] = False,
 ) -> None:
-    """Run the navigation filter over a mission and write solution.csv and metrics.json."""
-    from navfusion.pipeline import process as run_process
+    """Run the navigation filter over a mission and write solution.csv and metrics.json.
 
-    solution = run_process(
-        mission, filter=filter, smooth=smooth, rate_hz=rate, progress=True, debug=debug,
-        threads=threads,
-    )  # fmt: skip
-    solution.write(out, format=format)
+    Prints a verdict line per stream that lost more than 10 % of its rows or whose
+    innovations do not match its sigma (exit status 3 with --strict).
+    """
+    from navfusion.io import load_mission
+    from navfusion.io.output import check_output_path, output_lock
+    from navfusion.pipeline import process as run_process
+    from navfusion.solution import FORMATS
+
+    _state["debug"] = _state["debug"] or debug
+    _check_choice("--format", format, FORMATS)
+    _check_rate(rate)
+    check_output_path(out)
+    with output_lock(out):
+        loaded = load_mission(mission)
+        _check_rate_against(rate, loaded)
+        for line in loaded.intake.lines():
+            console.print(line, soft_wrap=True)
+        solution = run_process(
+            loaded, filter=filter, smooth=smooth, rate_hz=rate, progress=True, debug=debug,
+            threads=threads,
+        )  # fmt: skip
+        solution.write(out, format=format)
     m = solution.metrics
     console.print(
         f"{filter}{' (smoothed)' if smooth else ''}: {len(solution.solution)} epochs "
-        f"in {m['run_time_s']:.2f} s -> {out}"
+        f"in {m['run_time_s']:.2f} s -> {out} (run {m['run_id']})",
+        soft_wrap=True,
     )
     for name, acc in m.get("accuracy", {}).items():
         if isinstance(acc, dict) and "final_pct_dt" in acc:
@@ -112,6 +204,33 @@ def process(
                 f"  {name}: final {acc['final_pct_dt']:.3f} %DT, "
                 f"peak {acc['peak_pct_dt']:.3f} %DT over {acc['distance_m']:.0f} m"
             )
+    _print_verdicts(m.get("verdicts", []))
+    if strict and m.get("verdicts"):
+        raise typer.Exit(code=EXIT_VERDICT)
+
+
+def _check_rate_against(rate: float | None, mission) -> None:
+    """--rate must give at least two output epochs over the mission's IMU span."""
+    imu = mission.get("imu")
+    if rate is None or imu is None or len(imu) < 2:
+        return
+    span = float(imu["t"].iloc[-1] - imu["t"].iloc[0])
+    if rate * span < 1.0:
+        raise MissionError(
+            "--rate",
+            f"{rate!r} Hz gives fewer than two output epochs over the mission's {span:.6g} s; "
+            f"choose at least {1 / span:.3g} Hz",
+        )
+
+
+def _print_verdicts(verdicts: list[dict]) -> None:
+    if not verdicts:
+        console.print("verdicts: none (no stream lost more than 10 % of its rows, every "
+                      "mean NIS inside its band)")  # fmt: skip
+        return
+    console.print(Text(f"verdicts: {len(verdicts)} stream problem(s)", style="bold yellow"))
+    for v in verdicts:
+        console.print(Text(f"  {v['text']}", style="yellow"), soft_wrap=True)
 
 
 @app.command()
@@ -139,16 +258,21 @@ def run(
     ] = True,
 ) -> None:
     """Simulate a scenario, process it with its filters (forward and smoothed), report."""
+    from navfusion.io.output import check_output_path, output_lock
     from navfusion.runner import run_scenario
 
-    report_path = run_scenario(
-        scenario, out, seed=seed, smooth=smooth, filters=filter, runs=runs,
-        scheduler=scheduler, workers=workers, progress=True,
-    )  # fmt: skip
-    console.print(f"report -> {report_path}", highlight=False, soft_wrap=True)
+    check_output_path(out)
+    with output_lock(out):
+        report_path = run_scenario(
+            scenario, out, seed=seed, smooth=smooth, filters=filter, runs=runs,
+            scheduler=scheduler, workers=workers, progress=True,
+        )  # fmt: skip
+    console.print(f"report -> {report_path}", soft_wrap=True)
 
 
-import_app = typer.Typer(help="Turn instrument files into a mission folder.", no_args_is_help=True)
+import_app = typer.Typer(
+    help="Turn instrument files into a mission folder.", no_args_is_help=True, rich_markup_mode=None
+)
 app.add_typer(import_app, name="import")
 
 DatumOption = Annotated[
@@ -170,8 +294,8 @@ def _write_import(imported, out: Path) -> None:
 
     write_imported(imported, out)
     for line in imported.report.lines():
-        console.print(line, highlight=False)
-    console.print(f"-> {out}")
+        console.print(line, soft_wrap=True)
+    console.print(f"-> {out}", soft_wrap=True)
 
 
 def _triple(text: str | None, option: str):
@@ -273,13 +397,17 @@ def export(
 ) -> None:
     """Export a processed solution as netCDF (CF-1.8), GeoJSON or KML."""
     from navfusion.io.export import export_solution
+    from navfusion.io.output import check_run_folder
     from navfusion.solution import read_solution
 
     suffix = {"netcdf": "nc", "geojson": "geojson", "kml": "kml"}
-    if format not in suffix:
-        raise MissionError("--format", f"expected one of {', '.join(suffix)}, got {format!r}")
-    path = export_solution(read_solution(out), to or out / f"track.{suffix[format]}", format)
-    console.print(f"-> {path}")
+    _check_choice("--format", format, suffix)
+    target = to or out / f"track.{suffix[format]}"
+    if target.is_dir():
+        raise MissionError(target, "--to is a folder; give the file to write")
+    table = read_solution(out)  # refuses a folder that mixes runs
+    path = export_solution(table, target, format, run_id=check_run_folder(out))
+    console.print(f"-> {path}", soft_wrap=True)
 
 
 @app.command()
@@ -297,7 +425,11 @@ def report(
     """Write the drift report: one self-contained HTML page plus its figures as PNG."""
     from navfusion.report import build_report
 
-    console.print(f"report -> {build_report(run_or_out, out_html=out, mission=mission)}")
+    if out is not None and out.is_dir():
+        raise MissionError(out, "--out is a folder; give the HTML file to write")
+    console.print(
+        f"report -> {build_report(run_or_out, out_html=out, mission=mission)}", soft_wrap=True
+    )
 
 
 @app.command()
@@ -310,10 +442,8 @@ def catalog(
     from navfusion.catalog import KINDS, catalog_dir, list_entries
 
     if kind not in KINDS:
-        err_console.print(
-            f"[bold red]error:[/] unknown catalogue {kind!r}; choose from {', '.join(KINDS)}"
-        )
-        raise typer.Exit(code=2)
+        _error_line(f"unknown catalogue {kind!r}; choose from {', '.join(KINDS)}")
+        raise typer.Exit(code=EXIT_USAGE)
     console.print(f"{kind} ({catalog_dir(kind)}):")
     for name in list_entries(kind):
         console.print(f"  {name}")

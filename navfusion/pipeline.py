@@ -27,8 +27,9 @@ from navfusion.filter.noise import ProcessModel
 from navfusion.filter.smoother import apply_corrections, rts_segments
 from navfusion.filter.states import grid_args, vehicle_current
 from navfusion.io import Mission, load_mission
+from navfusion.io.mission import prepare_mission
 from navfusion.metrics import accuracy_report, currents_report
-from navfusion.solution import Solution, solution_frame
+from navfusion.solution import Solution, finish_solution, solution_frame
 
 FORMAT_VERSION = 1
 NOT_READ = ("truth",)  # never read by the estimator
@@ -118,8 +119,13 @@ def process(
     campaign workers already occupy every core they oversubscribe it (an 83x83 product
     was seen 230x slower on a loaded 2-core machine).
     """
+    # the folder loader's checks, also for a Mission built in Python (MissionError)
+    mission = prepare_mission(mission_or_path if isinstance(mission_or_path, Mission)
+                              else load_mission(mission_or_path))  # fmt: skip
     with threadpool_limits(limits=1, user_api="blas"):
-        return _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads)
+        solution = _process(mission, filter, smooth, rate_hz, progress, debug, threads)
+    config = None if not isinstance(filter, FilterConfig) and is_dvl_ahrs(filter) else filter
+    return finish_solution(solution, mission, config)
 
 
 def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads) -> Solution:

@@ -2,12 +2,13 @@
 
 ``Solution.write`` produces exactly what docs/mission-format.md ("What navfusion process
 writes") specifies: solution.csv (or .parquet), metrics.json and, where currents were
-estimated, currents.csv.
+estimated, currents.csv; plus innovations.csv and manifest.json (the run id and every
+file's SHA-256). The folder is written aside and renamed into place
+(navfusion.io.output), so it is never half one run and half another.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +17,13 @@ import pandas as pd
 import pymap3d
 
 from navfusion.errors import MissionError
+from navfusion.io.output import (
+    check_run_folder,
+    json_safe,
+    new_run_id,
+    staging_folder,
+    write_json,
+)
 
 SOLUTION_COLUMNS = (
     "t", "lat", "lon", "depth", "north", "east", "down", "vn", "ve", "vd",
@@ -91,29 +99,106 @@ class Solution:
     sigmas: pd.DataFrame | None = None
     innovations: pd.DataFrame | None = None
 
+    @property
+    def run_id(self) -> str:
+        """The run's id (metrics.json ``run_id``), made on first use for a metrics dict
+        that has none."""
+        if not self.metrics.get("run_id"):
+            self.metrics["run_id"] = new_run_id()
+        return self.metrics["run_id"]
+
     def write(self, out_dir: str | Path, format: str = "csv") -> Path:
-        """Write solution.csv|parquet, metrics.json and currents.csv into out_dir."""
+        """Write solution.csv|parquet, metrics.json, currents.csv, innovations.csv and
+        manifest.json into out_dir, atomically.
+
+        Everything is written into a temporary folder beside out_dir, which then replaces
+        out_dir (navfusion.io.output.staging_folder): outputs of an earlier run that this
+        run does not write are gone, other files in out_dir are kept. metrics.json is
+        strict JSON: a NaN figure is written null.
+
+        Parameters
+        ----------
+        out_dir : path
+            The run folder.
+        format : str
+            ``csv`` or ``parquet`` for the solution table.
+
+        Returns
+        -------
+        pathlib.Path
+            out_dir.
+        """
         if format not in FORMATS:
-            raise ValueError(f"format must be one of {FORMATS}, not {format!r}")
+            raise MissionError("--format", f"expected one of {', '.join(FORMATS)}, got {format!r}")
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        if format == "csv":
-            self.solution.to_csv(out / "solution.csv", index=False)
-        else:
-            self.solution.to_parquet(out / "solution.parquet", index=False)
-        with (out / "metrics.json").open("w") as fh:
-            json.dump(self.metrics, fh, indent=2)
-            fh.write("\n")
-        if self.currents is not None:
-            self.currents.to_csv(out / "currents.csv", index=False)
-        if self.innovations is not None:
-            self.innovations.to_csv(out / "innovations.csv", index=False)
+        run_id = self.run_id
+        self.metrics = json_safe(self.metrics)
+        with staging_folder(out, run_id) as stage:
+            if format == "csv":
+                self.solution.to_csv(stage / "solution.csv", index=False)
+            else:
+                self.solution.to_parquet(stage / "solution.parquet", index=False)
+            write_json(stage / "metrics.json", self.metrics)
+            if self.currents is not None:
+                self.currents.to_csv(stage / "currents.csv", index=False)
+            if self.innovations is not None:
+                self.innovations.to_csv(stage / "innovations.csv", index=False)
         return out
 
 
+def finish_solution(solution: Solution, mission, config=None) -> Solution:
+    """Fold the mission's intake into metrics.json and add the run's verdicts and id.
+
+    ``streams`` gains the rows the loader dropped and the samples it refused
+    (navfusion.io.intake.apply_to_streams); ``intake`` lists those counts and the
+    warnings; ``sigmas`` and ``verdicts`` come from navfusion.verdicts; ``run_id`` is new.
+
+    Parameters
+    ----------
+    solution : Solution
+        What the filter returned.
+    mission : navfusion.io.Mission
+        The checked mission it ran on (with its ``intake``).
+    config : FilterConfig, str, path or None
+        The filter configuration (None for dead reckoning).
+
+    Returns
+    -------
+    Solution
+        ``solution``, its metrics completed.
+    """
+    from navfusion.filter.config import FilterConfig, load_filter
+    from navfusion.io.intake import apply_to_streams
+    from navfusion.verdicts import stream_sigmas, verdicts
+
+    m = solution.metrics
+    intake = mission.intake
+    imu = mission.get("imu")
+    t_start = (m.get("initialization") or {}).get("t")
+    m["streams"] = apply_to_streams(
+        m.get("streams", {}), intake, t_start, {"imu": imu["t"].to_numpy()} if imu is not None
+        else None,
+    )  # fmt: skip
+    if intake is not None:
+        m["intake"] = {"refused": intake.counts(), "empty": list(intake.empty),
+                       "warnings": list(intake.warnings)}  # fmt: skip
+    if config is not None and not isinstance(config, FilterConfig):
+        config = load_filter(config)
+    m["sigmas"] = stream_sigmas(mission, config)
+    m["verdicts"] = verdicts(m, solution.innovations)
+    m["run_id"] = new_run_id()
+    return solution
+
+
 def read_solution(out_dir: str | Path) -> pd.DataFrame:
-    """The solution table that ``Solution.write`` left in out_dir (csv or parquet)."""
+    """The solution table that ``Solution.write`` left in out_dir (csv or parquet).
+
+    The folder must hold one run's outputs (navfusion.io.output.check_run_folder).
+    """
     out = Path(out_dir)
+    if not out.is_dir():
+        raise MissionError(out, "not a folder; expected the output folder of navfusion process")
+    check_run_folder(out)
     found = [out / f"solution.{f}" for f in FORMATS if (out / f"solution.{f}").is_file()]
     if len(found) != 1:
         what = "both solution.csv and solution.parquet" if found else "no solution.csv"

@@ -190,22 +190,60 @@ def to_kml(solution: pd.DataFrame, name: str = "navfusion track") -> ET.ElementT
     return ET.ElementTree(kml)
 
 
-def export_solution(solution_df: pd.DataFrame, out_path: str | Path, format: str) -> Path:
-    """Write the solution as ``netcdf``, ``geojson`` or ``kml`` to ``out_path``."""
+def export_solution(
+    solution_df: pd.DataFrame, out_path: str | Path, format: str, run_id: str | None = None
+) -> Path:
+    """Write the solution as ``netcdf``, ``geojson`` or ``kml`` to ``out_path``.
+
+    The file is written beside ``out_path`` and renamed into place (never half written).
+    ``run_id`` (the run's metrics.json ``run_id``) is recorded in it: the netCDF global
+    attribute ``navfusion_run_id``, the GeoJSON FeatureCollection member
+    ``navfusion_run_id``, the KML Document's ``description``.
+
+    Parameters
+    ----------
+    solution_df : pandas.DataFrame
+        The solution table.
+    out_path : path
+        The file to write.
+    format : str
+        ``netcdf``, ``geojson`` or ``kml``.
+    run_id : str or None
+        The run the solution came from.
+
+    Returns
+    -------
+    pathlib.Path
+        out_path.
+    """
+    from navfusion.io.output import write_file_atomic
+
     if format not in EXPORT_FORMATS:
         raise ValueError(f"format must be one of {EXPORT_FORMATS}, not {format!r}")
     missing = [c for c in ("t", "lat", "lon") if c not in solution_df.columns]
     if missing:
         raise ValueError(f"the solution lacks column(s) {', '.join(missing)}")
-    out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if format == "netcdf":
-        # A CF coordinate variable has no missing values, hence no _FillValue.
-        to_dataset(solution_df).to_netcdf(out, encoding={"time": {"_FillValue": None}})
-    elif format == "geojson":
-        out.write_text(json.dumps(to_geojson(solution_df), allow_nan=False))
-    else:
-        tree = to_kml(solution_df)
-        ET.indent(tree)
-        tree.write(out, encoding="utf-8", xml_declaration=True)
-    return out
+
+    def write(out: Path) -> None:
+        if format == "netcdf":
+            dataset = to_dataset(solution_df)
+            if run_id:
+                dataset.attrs["navfusion_run_id"] = run_id
+            # A CF coordinate variable has no missing values, hence no _FillValue.
+            dataset.to_netcdf(out, format="NETCDF4", encoding={"time": {"_FillValue": None}})
+        elif format == "geojson":
+            collection = to_geojson(solution_df)
+            if run_id:
+                collection["navfusion_run_id"] = run_id
+            out.write_text(json.dumps(collection, allow_nan=False))
+        else:
+            tree = to_kml(solution_df)
+            if run_id:
+                document = tree.getroot()[0]
+                node = ET.Element(f"{{{KML_NAMESPACE}}}description")
+                node.text = f"navfusion run {run_id}"
+                document.insert(1, node)
+            ET.indent(tree)
+            tree.write(out, encoding="utf-8", xml_declaration=True)
+
+    return write_file_atomic(out_path, write)

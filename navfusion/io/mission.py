@@ -9,6 +9,9 @@ excluded) and the column. DataFrames keep the file's columns and units (degrees 
 from __future__ import annotations
 
 import csv
+import dataclasses
+import os
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,7 +24,13 @@ import pyarrow.parquet as pq
 import tomli_w
 
 from navfusion.errors import MissionError
-from navfusion.io.settings import MissionSettings, load_settings, settings_to_toml_dict
+from navfusion.io.intake import Intake
+from navfusion.io.settings import (
+    MissionSettings,
+    load_settings,
+    settings_to_toml_dict,
+    validate_settings,
+)
 from navfusion.io.streams import FORMATS, STREAMS, StreamSchema
 
 SETTINGS_FILE = "mission.toml"
@@ -30,11 +39,17 @@ MISSING_TEXT = ("", "NaN", "nan")  # cell texts that mean "no measurement in thi
 
 @dataclass
 class Mission:
-    """Settings and streams of one mission; ``streams`` maps stream name to its table."""
+    """Settings and streams of one mission; ``streams`` maps stream name to its table.
+
+    ``intake`` records what the loader and the plausibility checks refused (rows dropped,
+    samples set to NaN, warnings); None for a Mission built in Python, which
+    ``prepare_mission`` checks as the loader would.
+    """
 
     settings: MissionSettings
     streams: dict[str, pd.DataFrame] = field(default_factory=dict)
     path: Path | None = None
+    intake: Intake | None = field(default=None, repr=False, compare=False)
 
     def get(self, name: str) -> pd.DataFrame | None:
         """The stream's table, or None when the mission does not have it."""
@@ -83,8 +98,46 @@ def _ragged_row_error(path: Path, width: int, exc: Exception) -> MissionError:
     return MissionError(path, f"unreadable CSV: {exc}")
 
 
-def _read_csv(path: Path, schema: StreamSchema) -> pa.Table:
+def _cut_last_row(path: Path, names: list[str], numeric: set[str]) -> int | None:
+    """Byte length of the file without its last row, when that row was cut short.
+
+    A logger losing power leaves a last line without its newline and with fewer fields
+    than the header (or a last field that stops mid-number); then the file is read up to
+    the newline before it. None when the file ends with a newline or its last row is whole.
+    """
+    size = path.stat().st_size
+    with path.open("rb") as fh:
+        fh.seek(max(0, size - 65536))
+        tail = fh.read()
+    if not tail or tail.endswith((b"\n", b"\r")):
+        return None
+    newline = tail.rfind(b"\n")
+    if newline < 0:
+        return None  # the header itself is the last line
+    try:
+        fields = next(csv.reader([tail[newline + 1 :].decode("utf-8")]), [])
+    except (UnicodeDecodeError, csv.Error):
+        return size - len(tail) + newline + 1
+    if len(fields) < len(names):
+        return size - len(tail) + newline + 1
+    if len(fields) == len(names) and names[-1] in numeric:
+        last = fields[-1].strip()
+        try:
+            float(last)
+        except ValueError:
+            if last not in MISSING_TEXT:
+                return size - len(tail) + newline + 1  # stops mid-number: "1.5e"
+    return None
+
+
+def _read_csv(path: Path, schema: StreamSchema, counts: Counter | None = None) -> pa.Table:
     names = _csv_header(path)
+    source: object = path
+    cut = _cut_last_row(path, names, set(schema.numeric) | set(schema.integer))
+    if cut is not None:
+        source = pa.BufferReader(pa.py_buffer(path.read_bytes()[:cut]))
+        if counts is not None:
+            counts["truncated"] += 1
     numeric = set(schema.numeric) | set(schema.integer)
     options = dict(
         null_values=list(MISSING_TEXT),
@@ -96,22 +149,28 @@ def _read_csv(path: Path, schema: StreamSchema) -> pa.Table:
     fast = {c: pa.float64() if c in numeric else pa.string() for c in names if c in schema.columns}
     try:
         return pacsv.read_csv(
-            path, convert_options=pacsv.ConvertOptions(column_types=fast, **options)
+            _rewind(source), convert_options=pacsv.ConvertOptions(column_types=fast, **options)
         )
     except pa.ArrowInvalid:
         pass  # a cell that is not a number: read everything as text to find where it is
     as_text = {c: pa.string() for c in names}
     try:
         return pacsv.read_csv(
-            path, convert_options=pacsv.ConvertOptions(column_types=as_text, **options)
+            _rewind(source), convert_options=pacsv.ConvertOptions(column_types=as_text, **options)
         )
     except pa.ArrowInvalid as exc:
         raise _ragged_row_error(path, len(names), exc) from None
 
 
-def _read_table(path: Path, schema: StreamSchema) -> pa.Table:
+def _rewind(source):
+    if isinstance(source, pa.BufferReader):
+        source.seek(0)
+    return source
+
+
+def _read_table(path: Path, schema: StreamSchema, counts: Counter | None = None) -> pa.Table:
     if path.suffix == ".csv":
-        return _read_csv(path, schema)
+        return _read_csv(path, schema, counts)
     try:
         return pq.read_table(path)
     except (pa.ArrowException, OSError) as exc:
@@ -201,6 +260,27 @@ def _fail_at(file: Path, mask: np.ndarray, column: str, message) -> None:
         raise MissionError(file, message(i), row=i + 1, column=column)
 
 
+def _drop_exact_duplicates(frame: pd.DataFrame, schema: StreamSchema) -> tuple[pd.DataFrame, int]:
+    """The table without rows identical in every column to an earlier row, and how many.
+
+    A logger writing a block twice repeats rows whole; a row with the same key but other
+    values is not a duplicate (the later checks refuse it).
+    """
+    key = list(schema.key)
+    if key == ["t"]:
+        t = frame["t"].to_numpy()
+        with np.errstate(invalid="ignore"):
+            if t.size < 2 or bool(np.all(np.diff(t) > 0)):
+                return frame, 0
+    elif not frame.duplicated(subset=key).any():
+        return frame, 0
+    repeated = frame.duplicated(keep="first").to_numpy()
+    if not repeated.any():
+        return frame, 0
+    kept = frame.loc[~repeated].reset_index(drop=True)
+    return kept, int(repeated.sum())
+
+
 def _check_frame(frame: pd.DataFrame, schema: StreamSchema, file: Path) -> pd.DataFrame:
     """Enforce the common rules on a typed table; returns it with ``bin`` as int64."""
     t = frame["t"].to_numpy()
@@ -259,18 +339,56 @@ def _check_frame(frame: pd.DataFrame, schema: StreamSchema, file: Path) -> pd.Da
 # ---------------------------------------------------------------- public API
 
 
-def read_stream(path: str | Path, name: str) -> pd.DataFrame:
-    """Read and check one stream file (NAME.csv or NAME.parquet) against schema ``name``."""
+def read_stream(path: str | Path, name: str, counts: Counter | None = None) -> pd.DataFrame:
+    """Read and check one stream file (NAME.csv or NAME.parquet) against schema ``name``.
+
+    Exact duplicate rows and a cut last CSV row are dropped; ``counts`` (if given) gets
+    how many under ``duplicate`` and ``truncated``.
+    """
     path = Path(path)
     schema = STREAMS[name]
-    frame = _to_frame(_read_table(path, schema), schema, path)
+    counts = Counter() if counts is None else counts
+    try:
+        table = _read_table(path, schema, counts)
+    except OSError as exc:
+        raise MissionError(path, f"unreadable: {exc.strerror or exc}") from None
+    frame, repeated = _drop_exact_duplicates(_to_frame(table, schema, path), schema)
+    if repeated:
+        counts["duplicate"] += repeated
     return _check_frame(frame, schema, path)
 
 
+def _near_miss(root: Path, entry: str) -> str | None:
+    """The stream a folder entry looks meant to be, when it is not one as named."""
+    lower = entry.lower()
+    for name in STREAMS:
+        if lower.startswith(f"{name}.") and entry not in (f"{name}.{f}" for f in FORMATS):
+            return name
+    return None
+
+
 def _stream_files(root: Path) -> dict[str, Path]:
+    try:
+        entries = sorted(os.listdir(root))
+    except OSError as exc:
+        raise MissionError(root, f"unreadable folder: {exc.strerror or exc}") from None
+    for entry in entries:
+        name = _near_miss(root, entry)
+        if name is not None:
+            raise MissionError(root / entry, f"looks like the {name} stream, but streams are "
+                               f"named exactly {name}.csv or {name}.parquet (lower case, "
+                               f"not compressed); rename or remove it")  # fmt: skip
     found = {}
     for name in STREAMS:
-        present = [root / f"{name}.{fmt}" for fmt in FORMATS if (root / f"{name}.{fmt}").is_file()]
+        present = []
+        for fmt in FORMATS:
+            file = root / f"{name}.{fmt}"
+            if file.is_file():
+                present.append(file)
+            elif file.is_symlink():
+                raise MissionError(file, "a symbolic link to a file that does not exist")
+            elif file.exists():
+                raise MissionError(file, "not a file (a directory?)")
         if len(present) > 1:
             raise MissionError(
                 root / name, f"both {name}.csv and {name}.parquet exist; keep only one"
@@ -293,11 +411,91 @@ def load_mission(path: str | Path) -> Mission:
     if not settings_file.is_file():
         raise MissionError(settings_file, "required file missing: every mission has mission.toml")
     settings = load_settings(settings_file)
-    streams = {name: read_stream(file, name) for name, file in _stream_files(root).items()}
+    intake = Intake()
+    streams = {}
+    for name, file in _stream_files(root).items():
+        intake.files[name] = file
+        if name != "imu" and _empty(file):
+            intake.empty.append(name)
+            continue
+        counts = Counter()
+        streams[name] = read_stream(file, name, counts)
+        for reason, n in counts.items():
+            intake.drop(name, reason, n)
     # the arrow tables are gone, but arrow's allocator keeps what decoding them took
     # (140-370 MB after reading four hours of 200 Hz IMU): give it back
     pa.default_memory_pool().release_unused()
-    return Mission(settings, streams, root)
+    from navfusion.io.plausibility import check_plausible
+
+    mission = Mission(settings, streams, root, intake)
+    return check_plausible(mission, intake)
+
+
+def _empty(file: Path) -> bool:
+    try:
+        return file.stat().st_size == 0
+    except OSError as exc:
+        raise MissionError(file, f"unreadable: {exc.strerror or exc}") from None
+
+
+def prepare_mission(mission: Mission) -> Mission:
+    """A Mission built in Python, checked as ``load_mission`` checks a folder.
+
+    Settings must be MissionSettings, streams a dict of contract stream names to
+    DataFrames; each table is typed and checked by the reader's rules (exact duplicate
+    rows dropped and counted), then the plausibility checks run. A Mission that came from
+    ``load_mission`` (it has an ``intake``) is returned as it is.
+
+    Parameters
+    ----------
+    mission : Mission
+        The mission to check.
+
+    Returns
+    -------
+    Mission
+        A checked mission with its ``intake``; raises MissionError on any violation.
+    """
+    if not isinstance(mission, Mission):
+        raise MissionError("mission", f"not a Mission but a {type(mission).__name__}")
+    if mission.intake is not None:
+        return mission
+    where = Path(mission.path) if mission.path is not None else Path("mission")
+    if not isinstance(mission.settings, MissionSettings):
+        raise MissionError(where / SETTINGS_FILE, "settings must be a MissionSettings "
+                           f"(navfusion.io.settings.validate_settings), not "
+                           f"{type(mission.settings).__name__}")  # fmt: skip
+    try:
+        dumped = mission.settings.model_dump()
+    except Exception as exc:  # noqa: BLE001 - a settings object edited into nonsense
+        raise MissionError(where / SETTINGS_FILE, f"invalid settings: {exc}") from None
+    settings = validate_settings(dumped, where / SETTINGS_FILE)
+    if not isinstance(mission.streams, dict):
+        raise MissionError(where, "streams must be a dict of stream name to DataFrame")
+    intake = Intake()
+    streams = {}
+    for name, frame in mission.streams.items():
+        file = where / f"{name}"
+        if name not in STREAMS:
+            raise MissionError(file, f"not a stream of the mission format ({', '.join(STREAMS)})")
+        if not isinstance(frame, pd.DataFrame):
+            raise MissionError(file, f"a stream must be a pandas DataFrame, not "
+                               f"{type(frame).__name__}")  # fmt: skip
+        intake.files[name] = file
+        schema = STREAMS[name]
+        if not all(isinstance(c, str) for c in frame.columns):
+            raise MissionError(file, "column names must be text")
+        try:
+            raw = pa.Table.from_pandas(frame, preserve_index=False)
+        except (pa.ArrowException, TypeError, ValueError) as exc:
+            raise MissionError(file, f"not a table of numbers and text: {exc}") from None
+        typed, repeated = _drop_exact_duplicates(_to_frame(raw, schema, file), schema)
+        intake.drop(name, "duplicate", repeated)
+        streams[name] = _check_frame(typed, schema, file)
+    from navfusion.io.plausibility import check_plausible
+
+    checked = dataclasses.replace(mission, settings=settings, streams=streams, intake=intake)
+    return check_plausible(checked, intake)
 
 
 def _checked_table(frame: pd.DataFrame, name: str, file: Path) -> pa.Table:

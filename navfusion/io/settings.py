@@ -64,13 +64,20 @@ def grade_figures(grade: str) -> dict[str, float]:
 
 
 class ImuSettings(_Table):
-    """IMU noise: a grade, each of whose figures an explicit key overrides."""
+    """IMU noise: a grade, each of whose figures an explicit key overrides.
+
+    ``gyro_range`` [deg/s] and ``accel_range`` [g] (extension to the v1 contract): the
+    measurement range the IMU's datasheet states; None takes the grade's
+    (navfusion.io.plausibility.GRADE_RANGES). A sample beyond it is refused out_of_range.
+    """
 
     grade: Literal["navigation", "tactical", "mems"] = "navigation"
     gyro_arw: Positive | None = None  # deg/sqrt(h)
     gyro_bias: Positive | None = None  # deg/h, bias instability
     accel_vrw: Positive | None = None  # m/s/sqrt(h)
     accel_bias: Positive | None = None  # micro-g
+    gyro_range: Positive | None = None  # deg/s
+    accel_range: Positive | None = None  # g
 
     def figures(self) -> dict[str, float]:
         """The four noise figures in file units: the grade's, overridden by explicit keys."""
@@ -98,12 +105,15 @@ class DvlSettings(_Table):
 
     ``mounting`` [deg] (extension to the v1 contract): roll, pitch, yaw of the DVL's axes
     relative to the body axes; zero means aligned. Instrument readers apply it when they
-    write the dvl and adcp streams, which are always in body axes.
+    write the dvl and adcp streams, which are always in body axes. ``velocity_range``
+    [m/s] (extension): the largest speed the DVL is rated to report; a reading beyond it
+    is refused out_of_range.
     """
 
     lever_arm: Vector3 = (0.0, 0.0, 0.0)
     sigma: Positive = 0.01
     mounting: Vector3 = (0.0, 0.0, 0.0)
+    velocity_range: Positive = 10.0
 
 
 class AdcpSettings(_Table):

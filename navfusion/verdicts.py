@@ -1,0 +1,198 @@
+"""Plain-words verdicts on a processed run: which streams it lost, which it disbelieved.
+
+A run is suspect for a stream when
+
+- the stream lost more than ``LOST_FRACTION`` (10 %) of its rows: refused for any reason
+  but ``not_fused`` / ``not_selected`` (the configuration's choice, not a loss) and
+  ``duplicate`` (a repeated row is no measurement; it is not counted in the rows either),
+  or outside the IMU's span; or
+- the mean normalised innovation squared (NIS) of its accepted measurements lies outside
+  its band. For a consistent filter, NIS = nu^T S^-1 nu is chi-square with dof degrees
+  of freedom (Bar-Shalom, Li & Kirubarajan 2001, sec. 5.4), so the mean of n of them lies
+  in [chi2.ppf(0.0005, n dof), chi2.ppf(0.9995, n dof)] / n with probability 0.999 when
+  they are independent. A filter's innovations are not quite independent and a good
+  model never matches a real sensor exactly, so the band is widened to at least
+  [dof / 4, 2 dof]: innovations half or 1.4 times the size their sigma predicts pass.
+
+Each verdict names the stream, the counts by reason, and, for the NIS, how many times the
+size its sigma allows the innovations are (sqrt(mean NIS / dof)), the sigma the filter
+used and the one mission.toml states. ``verdicts`` works from metrics.json and
+innovations.csv alone, so a report can recompute them from a run folder.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy.stats import chi2
+
+LOST_FRACTION = 0.10
+BAND_PROBABILITY = 0.999
+BAND_FLOOR = (0.25, 2.0)  # the band is at least [0.25 dof, 2 dof]
+# the configuration's choice, and a logger's repeated rows: not measurements lost
+NOT_A_LOSS = ("not_fused", "not_selected", "duplicate")
+# stream -> (mission.toml key, unit) of the sigma mission.toml states for it
+STATED = {"dvl": ("[dvl] sigma", "m/s"), "depth": ("[depth] sigma", "m"),
+          "usbl": ("[usbl] sigma_h", "m")}  # fmt: skip
+UNITS = {"dvl": "m/s", "depth": "m", "usbl": "m", "gnss": "m", "adcp": "m/s",
+         "model_velocity": "m/s", "wvam": "m/s", "observer": "m/s"}  # fmt: skip
+
+
+def nis_band(n: int, dof: float) -> tuple[float, float]:
+    """The band the mean of ``n`` NIS values of ``dof`` degrees of freedom should lie in.
+
+    Parameters
+    ----------
+    n : int
+        Number of NIS values averaged.
+    dof : float
+        Degrees of freedom of each.
+
+    Returns
+    -------
+    tuple of float
+        (low, high): the two-sided BAND_PROBABILITY chi-square interval of the mean,
+        widened to at least BAND_FLOOR times dof.
+    """
+    tail = (1.0 - BAND_PROBABILITY) / 2.0
+    low = chi2.ppf(tail, n * dof) / n
+    high = chi2.ppf(1.0 - tail, n * dof) / n
+    return min(low, BAND_FLOOR[0] * dof), max(high, BAND_FLOOR[1] * dof)
+
+
+def stream_sigmas(mission, config=None) -> dict[str, dict]:
+    """The measurement sigma the filter used per aided stream and the one mission.toml states.
+
+    Parameters
+    ----------
+    mission : navfusion.io.Mission
+        The mission processed.
+    config : navfusion.filter.config.FilterConfig or None
+        The filter configuration (None for dead reckoning, which has no gate).
+
+    Returns
+    -------
+    dict
+        stream -> {"used", "unit", "stated", "key"}; ``stated`` and ``key`` are None where
+        mission.toml has no sigma for the stream. ``used`` is the median per-fix sigma_h
+        for USBL and GNSS fixes that carry one.
+    """
+    s = mission.settings
+    out: dict[str, dict] = {}
+
+    def put(stream, used, stated=None):
+        key = STATED.get(stream, (None,))[0] if stated is not None else None
+        out[stream] = {"used": float(used), "unit": UNITS.get(stream, ""),
+                       "stated": None if stated is None else float(stated), "key": key}  # fmt: skip
+
+    def per_fix(name, default):
+        frame = mission.get(name)
+        if frame is not None and "sigma_h" in frame:
+            sigma = frame["sigma_h"].to_numpy(float)
+            sigma = sigma[np.isfinite(sigma) & (sigma > 0)]
+            if sigma.size:
+                return float(np.median(sigma))
+        return default
+
+    put("dvl", s.dvl.sigma, s.dvl.sigma)
+    bias = getattr(getattr(config, "states", None), "depth_bias", None)
+    put("depth", bias.noise if bias is not None else s.depth.sigma, s.depth.sigma)
+    put("usbl", per_fix("usbl", s.usbl.sigma_h), s.usbl.sigma_h)
+    try:
+        from navfusion.sensor_specs import load_sensor
+
+        put("gnss", per_fix("gnss", load_sensor("gnss").sigma_h_m))
+    except Exception:  # noqa: BLE001 - the catalogue entry is optional for a verdict
+        pass
+    aiding = getattr(config, "aiding", None)
+    for name in ("adcp", "model_velocity", "wvam", "observer"):
+        c = getattr(aiding, name, None)
+        if c is not None:
+            put(name, c.sigma)
+    present = set(mission.streams) | set(getattr(aiding, "enabled", ()))
+    return {name: entry for name, entry in out.items() if name in present}
+
+
+def _lost(stream: str, entry: dict) -> dict | None:
+    rows = int(entry.get("rows", 0)) - int(entry.get("refused", {}).get("duplicate", 0))
+    refused = {k: int(v) for k, v in entry.get("refused", {}).items() if k not in NOT_A_LOSS}
+    outside = int(entry.get("outside_span", 0))
+    if outside:
+        refused["outside_span"] = outside
+    lost = sum(refused.values())
+    if not rows or lost <= LOST_FRACTION * rows:
+        return None
+    reasons = ", ".join(f"{k} {v}" for k, v in sorted(refused.items(), key=lambda kv: -kv[1]))
+    return {
+        "stream": stream, "problem": "lost_rows", "rows": rows, "lost": lost,
+        "by_reason": dict(sorted(refused.items())),
+        "text": f"{stream}: lost {lost} of its {rows} rows ({lost / rows:.0%}): {reasons}",
+    }  # fmt: skip
+
+
+def _nis(stream: str, table: pd.DataFrame, sigma: dict | None) -> dict | None:
+    accepted = table[table["accepted"].astype(bool)]
+    if accepted.empty:
+        return None
+    n = len(accepted)
+    dof = float(np.median(accepted["dof"].to_numpy(float)))
+    mean = float(np.mean(accepted["nis"].to_numpy(float)))
+    if not (dof > 0 and np.isfinite(mean)):
+        return None
+    low, high = nis_band(n, dof)
+    if low <= mean <= high:
+        return None
+    ratio = float(np.sqrt(mean / dof))
+    size = f"innovations {ratio:.2g}x the size"
+    if sigma is not None:
+        size += f" its sigma {sigma['used']:.3g} {sigma['unit']} allows".replace("  ", " ")
+    else:
+        size += " the filter allows"
+    text = (f"{stream}: {size} (mean NIS {mean:.3g} over {n} accepted, "
+            f"band {low:.3g} to {high:.3g} for dof {dof:g})")  # fmt: skip
+    if sigma is not None and sigma.get("stated") is not None:
+        text += f"; mission.toml {sigma['key']} is {sigma['stated']:.3g} {sigma['unit']}"
+    text += (": the filter is overconfident for it" if mean > high
+             else ": its sigma is pessimistic")  # fmt: skip
+    return {
+        "stream": stream, "problem": "nis_high" if mean > high else "nis_low",
+        "mean_nis": mean, "n": n, "dof": dof, "band": [low, high], "ratio": ratio,
+        "sigma_used": None if sigma is None else sigma["used"],
+        "sigma_stated": None if sigma is None else sigma.get("stated"), "text": text,
+    }  # fmt: skip
+
+
+def verdicts(metrics: dict, innovations: pd.DataFrame | None = None,
+             sigmas: dict | None = None) -> list[dict]:  # fmt: skip
+    """One verdict per stream that lost more than 10 % of its rows or whose mean NIS is
+    outside its band (module docstring), in the order of metrics.json ``streams``.
+
+    Parameters
+    ----------
+    metrics : dict
+        metrics.json of the run (its ``streams``; ``sigmas`` when ``sigmas`` is None).
+    innovations : pandas.DataFrame or None
+        innovations.csv of the run (t, stream, nis, dof, threshold, accepted).
+    sigmas : dict or None
+        ``stream_sigmas`` of the run; default metrics.json ``sigmas``.
+
+    Returns
+    -------
+    list of dict
+        Each with ``stream``, ``problem`` (``lost_rows``, ``nis_high``, ``nis_low``), the
+        figures and ``text``, a one-line plain-words statement.
+    """
+    sigmas = sigmas if sigmas is not None else metrics.get("sigmas", {})
+    out = []
+    streams = metrics.get("streams", {})
+    for stream, entry in streams.items():
+        verdict = _lost(stream, entry)
+        if verdict is not None:
+            out.append(verdict)
+    if innovations is not None and len(innovations):
+        for stream, table in innovations.groupby("stream", sort=False):
+            verdict = _nis(str(stream), table, sigmas.get(str(stream)))
+            if verdict is not None:
+                out.append(verdict)
+    order = {name: i for i, name in enumerate(streams)}
+    return sorted(out, key=lambda v: (order.get(v["stream"], len(order)), v["problem"]))
