@@ -139,8 +139,9 @@ def validate(
 ) -> None:
     """Check a mission folder against the format and print a summary per stream."""
     from navfusion.io import load_mission, summarize
+    from navfusion.io.mission import prepare_mission
 
-    loaded = load_mission(mission)
+    loaded = prepare_mission(load_mission(mission))
     _print_table(summarize(loaded), f"{mission}: valid")
     for line in loaded.intake.lines():
         console.print(line, soft_wrap=True)
@@ -174,6 +175,7 @@ def process(
     innovations do not match its sigma (exit status 3 with --strict).
     """
     from navfusion.io import load_mission
+    from navfusion.io.mission import prepare_mission
     from navfusion.io.output import check_output_path, output_lock
     from navfusion.pipeline import process as run_process
     from navfusion.solution import FORMATS
@@ -183,7 +185,7 @@ def process(
     _check_rate(rate)
     check_output_path(out)
     with output_lock(out):
-        loaded = load_mission(mission)
+        loaded = prepare_mission(load_mission(mission))
         _check_rate_against(rate, loaded)
         for line in loaded.intake.lines():
             console.print(line, soft_wrap=True)

@@ -97,10 +97,17 @@ def test_t_must_be_sorted(tmp_path):
 
 
 def test_duplicate_t(tmp_path):
-    root = mission_with(tmp_path, usbl_csv="t,lat,lon\n0,1,1\n5,1,1\n5,1,1\n")
+    root = mission_with(tmp_path, usbl_csv="t,lat,lon\n0,1,1\n5,1,1\n5,1,2\n")
     err = load_error(root)
     assert_where(err, root / "usbl.csv", 3, "t")
     assert "duplicate" in err.message and "row 2" in err.message
+
+
+def test_exact_duplicate_row_is_dropped_and_counted(tmp_path):
+    root = mission_with(tmp_path, usbl_csv="t,lat,lon\n0,1,1\n5,1,1\n5,1,1\n")
+    mission = load_mission(root)
+    assert mission.get("usbl")["t"].tolist() == [0.0, 5.0]
+    assert mission.intake.counts() == {"usbl": {"duplicate": 1}}
 
 
 def test_adcp_key_is_t_direction_bin(tmp_path):
@@ -138,9 +145,15 @@ def test_column_named_twice(tmp_path):
 
 
 def test_empty_file(tmp_path):
-    root = mission_with(tmp_path, depth_csv="")
+    root = mission_with(tmp_path, imu_csv="")
     err = load_error(root)
-    assert err.file == str(root / "depth.csv") and "no header" in err.message
+    assert err.file == str(root / "imu.csv") and "no header" in err.message
+
+
+def test_zero_byte_optional_stream_is_absent_with_a_note(tmp_path):
+    mission = load_mission(mission_with(tmp_path, depth_csv=""))
+    assert "depth" not in mission and mission.intake.empty == ["depth"]
+    assert "depth: 0-byte file, treated as absent" in mission.intake.lines()
 
 
 def test_bad_mission_toml_key_is_reported_by_load_mission(tmp_path):

@@ -36,6 +36,7 @@ class Intake:
     empty: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     files: dict[str, object] = field(default_factory=dict)
+    plausible: bool = False  # the plausibility checks have run
 
     def drop(self, stream: str, reason: str, count: int) -> None:
         """Count ``count`` rows of ``stream`` dropped for ``reason``."""

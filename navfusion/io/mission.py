@@ -425,10 +425,7 @@ def load_mission(path: str | Path) -> Mission:
     # the arrow tables are gone, but arrow's allocator keeps what decoding them took
     # (140-370 MB after reading four hours of 200 Hz IMU): give it back
     pa.default_memory_pool().release_unused()
-    from navfusion.io.plausibility import check_plausible
-
-    mission = Mission(settings, streams, root, intake)
-    return check_plausible(mission, intake)
+    return Mission(settings, streams, root, intake)
 
 
 def _empty(file: Path) -> bool:
@@ -443,8 +440,10 @@ def prepare_mission(mission: Mission) -> Mission:
 
     Settings must be MissionSettings, streams a dict of contract stream names to
     DataFrames; each table is typed and checked by the reader's rules (exact duplicate
-    rows dropped and counted), then the plausibility checks run. A Mission that came from
-    ``load_mission`` (it has an ``intake``) is returned as it is.
+    rows dropped and counted). A Mission that came from ``load_mission`` (it has an
+    ``intake``) skips that. Then the plausibility checks run
+    (navfusion.io.plausibility), once: what ``navfusion validate`` and ``navfusion
+    process`` add to the contract's checks.
 
     Parameters
     ----------
@@ -459,7 +458,11 @@ def prepare_mission(mission: Mission) -> Mission:
     if not isinstance(mission, Mission):
         raise MissionError("mission", f"not a Mission but a {type(mission).__name__}")
     if mission.intake is not None:
-        return mission
+        if mission.intake.plausible:
+            return mission
+        from navfusion.io.plausibility import check_plausible
+
+        return check_plausible(mission, mission.intake)
     where = Path(mission.path) if mission.path is not None else Path("mission")
     if not isinstance(mission.settings, MissionSettings):
         raise MissionError(where / SETTINGS_FILE, "settings must be a MissionSettings "

@@ -261,7 +261,7 @@ class _Checker:
                 continue
             own = f"{name} spans {t[0]:.6g} to {t[-1]:.6g} s"
             in_ms = float(np.mean((t / 1000.0 >= t0) & (t / 1000.0 <= t1)))
-            if in_ms >= 0.9:
+            if in_ms >= 0.9 and (t[-1] - t[0]) >= 100.0 * (t1 - t0):
                 raise _unit_error(self.file(name), "t", f"{own}, {span}; t / 1000 fits: "
                                   f"likely milliseconds (divide by 1000)")  # fmt: skip
             if inside == 0.0:
@@ -318,6 +318,7 @@ def check_plausible(mission, intake: Intake):
     for name in DEPTH_STREAMS:
         if streams.get(name) is not None:
             check.depth(name, streams[name])
+    intake.plausible = True
     if not check.refuse:
         return mission
     new = dict(streams)

@@ -11,6 +11,7 @@ from pathlib import Path
 import pandas as pd
 
 from navfusion import __version__
+from navfusion.io.output import write_file_atomic
 from navfusion.report import analysis, figures, html
 from navfusion.report import campaign as monte_carlo
 from navfusion.report.runs import Run, find_mission, load_reference_mission, load_runs
@@ -59,6 +60,32 @@ def _summary(runs: list[Run], ref: analysis.Reference) -> html.Section:
             note=True,
         )
     return html.Section("Summary: drift per filter", body + html.table(published))
+
+
+def run_verdicts(run: Run) -> list[dict]:
+    """The run's verdicts: metrics.json ``verdicts``, else recomputed from its metrics
+    and innovations (navfusion.verdicts)."""
+    from navfusion.verdicts import verdicts
+
+    if "verdicts" in run.metrics:
+        return list(run.metrics["verdicts"])
+    return verdicts(run.metrics, run.innovations)
+
+
+def _verdicts(runs: list[Run]) -> html.Section:
+    lines = [(run.label, v["text"]) for run in runs for v in run_verdicts(run)]
+    if not lines:
+        body = html.paragraph(
+            "No stream lost more than 10 % of its rows and every mean NIS is inside its band."
+        )
+    else:
+        body = html.paragraph(
+            "Streams that lost more than 10 % of their rows, or whose mean NIS is outside "
+            "its band (the same lines navfusion process prints):",
+            note=True,
+        ) + "".join(html.paragraph(f"{label}: {text}") for label, text in lines)
+    ids = ", ".join(f"{run.label}: {run.metrics.get('run_id') or 'no run id'}" for run in runs)
+    return html.Section("Verdicts", body + html.paragraph(f"Runs: {ids}."))
 
 
 def _errors(runs, curves, ref, figs: _Figures) -> list[html.Section]:
@@ -168,6 +195,7 @@ def build_report(
     campaign = campaign if campaign is not None else monte_carlo.find_campaign(paths)
     sections = [
         _summary(runs, ref),
+        _verdicts(runs),
         *([monte_carlo.section(Path(campaign), figs)] if campaign is not None else []),
         html.Section("Track", figs.add("track", figures.track(runs, ref), track_caption)),
         *_errors(runs, curves, ref, figs),
@@ -191,5 +219,5 @@ def build_report(
         f"navfusion {__version__} · {len(runs)} run(s) · generated "
         f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC in {time.perf_counter() - started:.2f} s"
     )
-    out_html.write_text(html.page(title, meta, sections), encoding="utf-8")
-    return out_html
+    page = html.page(title, meta, sections)
+    return write_file_atomic(out_html, lambda tmp: tmp.write_text(page, encoding="utf-8"))

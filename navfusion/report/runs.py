@@ -18,6 +18,7 @@ import pandas as pd
 
 from navfusion.errors import MissionError
 from navfusion.io.mission import SETTINGS_FILE, Mission, read_stream
+from navfusion.io.output import check_run_folder
 from navfusion.io.settings import load_settings
 from navfusion.io.streams import FORMATS
 
@@ -60,12 +61,19 @@ def _table(folder: Path, name: str) -> pd.DataFrame | None:
 
 
 def load_run(folder: str | Path) -> Run:
-    """Read one OUT folder, labelled 'FILTER' or 'FILTER smoothed'."""
+    """Read one OUT folder, labelled 'FILTER' or 'FILTER smoothed'.
+
+    The folder must hold one run's outputs (navfusion.io.output.check_run_folder).
+    """
     folder = Path(folder)
     metrics_file = folder / METRICS_FILE
     if not metrics_file.is_file():
         raise MissionError(metrics_file, "not a processed run: metrics.json missing")
-    metrics = json.loads(metrics_file.read_text())
+    check_run_folder(folder)
+    try:
+        metrics = json.loads(metrics_file.read_text())
+    except ValueError as exc:
+        raise MissionError(metrics_file, f"not valid JSON: {exc}") from None
     solution = _table(folder, "solution")
     if solution is None:
         raise MissionError(folder / "solution.csv", "not a processed run: solution missing")
