@@ -92,8 +92,8 @@ def test_backwards_clock_is_a_contract_error(clean, t0, tmp_path, stream):
         load_mission(folder)
     assert err.value.column == "t" and err.value.row is not None
     assert err.value.file.endswith(f"{stream}.parquet") and "not sorted" in err.value.message
-    if stream == "imu":  # a Mission built in memory is refused by the pipeline too
-        with pytest.raises(MissionError, match="not increasing"):
+    if stream == "imu":  # a Mission built in memory is refused by the same check
+        with pytest.raises(MissionError, match="t not sorted"):
             process(m, filter="ins-dvl-usbl")
 
 

@@ -166,3 +166,21 @@ def test_missing_values_in_data_columns_are_not_errors(tmp_path):
     text = "t,vx,vy,vz,altitude\n0,,NaN,nan,\n1, 0.5 ,0,0,12\n"
     dvl = load_mission(mission_with(tmp_path, dvl_csv=text)).get("dvl")
     assert dvl.iloc[0].isna().sum() == 4 and dvl["vx"].iloc[1] == 0.5
+
+
+@pytest.mark.parametrize("cut", ["5,1", "5,1,1.5e", "5,1,-"])
+def test_a_cut_last_row_is_dropped_and_counted(tmp_path, cut):
+    root = mission_with(tmp_path, usbl_csv="t,lat,lon\n0,1,1\n2,1,1\n" + cut)
+    mission = load_mission(root)
+    assert mission.get("usbl")["t"].tolist() == [0.0, 2.0]
+    assert mission.intake.counts() == {"usbl": {"truncated": 1}}
+
+
+def test_a_whole_last_row_without_newline_is_kept(tmp_path):
+    root = mission_with(tmp_path, usbl_csv="t,lat,lon\n0,1,1\n2,1,1.5")
+    assert load_mission(root).get("usbl")["lon"].tolist() == [1.0, 1.5]
+
+
+def test_a_bad_last_cell_that_is_no_cut_number_is_still_an_error(tmp_path):
+    err = load_error(mission_with(tmp_path, usbl_csv="t,lat,lon\n0,1,1\n2,1,abc"))
+    assert_where(err, tmp_path / "usbl.csv", 2, "lon")

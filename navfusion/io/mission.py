@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import os
+import re
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +36,8 @@ from navfusion.io.streams import FORMATS, STREAMS, StreamSchema
 
 SETTINGS_FILE = "mission.toml"
 MISSING_TEXT = ("", "NaN", "nan")  # cell texts that mean "no measurement in this row"
+# the start of a decimal number that stops before its end ("-", "1.5e", "2e+")
+_NUMBER_PREFIX = re.compile(r"[+-]?(\d*\.?\d*)([eE][+-]?)?")
 
 
 @dataclass
@@ -125,8 +128,8 @@ def _cut_last_row(path: Path, names: list[str], numeric: set[str]) -> int | None
         try:
             float(last)
         except ValueError:
-            if last not in MISSING_TEXT:
-                return size - len(tail) + newline + 1  # stops mid-number: "1.5e"
+            if _NUMBER_PREFIX.fullmatch(last) and last not in MISSING_TEXT:
+                return size - len(tail) + newline + 1  # stops mid-number: "1.5e", "-"
     return None
 
 
