@@ -124,8 +124,12 @@ def simulate(
 ) -> None:
     """Simulate a scenario and write it as a mission folder (with truth.csv)."""
     from navfusion.io import save_mission, summarize
+    from navfusion.io.output import check_output_path
+    from navfusion.io.streams import FORMATS
     from navfusion.sim.scenario import simulate as run_simulation
 
+    _check_choice("--format", format, FORMATS)
+    check_output_path(out)
     t0 = time.perf_counter()
     mission = run_simulation(scenario, seed=seed, progress=True)
     save_mission(mission, out, format=format)
