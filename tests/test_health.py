@@ -105,10 +105,16 @@ def _absurd_depths(mission, t_bad, rows=40):
 
 
 @pytest.mark.parametrize("debug", [False, True])
-def test_a_covariance_gone_non_finite_stops_the_run_at_the_update(mission, debug):
+def test_a_covariance_gone_non_finite_stops_the_run_at_the_update(mission, debug, monkeypatch):
     """The gate refuses the absurd readings until re-acquisition inflates the depth
     variance by the innovation's square, an infinity: the update after it is the first
-    non-finite covariance, and the run stops there with the stream and time named."""
+    non-finite covariance, and the run stops there with the stream and time named.
+
+    The plausibility checks refuse such depths before the filter sees them
+    (tests/test_plausibility.py); they are bypassed here to reach the filter's own check."""
+    import navfusion.pipeline
+
+    monkeypatch.setattr(navfusion.pipeline, "prepare_mission", lambda m: m)
     t_bad = float(mission.get("imu")["t"].iloc[0]) + 100.0
     reacquire_after = load_filter("ins-dvl-usbl").aiding.depth.gate.reacquire_after
     with pytest.raises(CovarianceError, match="not finite") as err:

@@ -190,3 +190,15 @@ def test_validate_and_process_of_a_folder_check_plausibility(tmp_path):
     assert info.value.file == str(root / "depth.csv")
     with pytest.raises(MissionError):
         process(root, filter=FILTER)
+
+
+def test_absurd_depths_that_once_stopped_the_run_are_refused(clean):
+    """40 depths of 1e200 m: finite, so once gated until re-acquisition squared them to
+    an infinite variance (CovarianceError); now refused before the filter."""
+
+    def edit(frame):
+        frame.loc[frame.index[frame["t"] >= 100.0][:40], "depth"] = 1e200
+
+    solution = process(edited("depth", edit), filter=FILTER)
+    assert solution.metrics["streams"]["depth"]["refused"] == {"out_of_range": 40}
+    assert peak(solution) <= 1.5 * peak(clean)
