@@ -169,3 +169,35 @@ def test_a_read_only_parent_is_refused_up_front(tmp_path):
             check_output_path(locked / "out")
     finally:
         locked.chmod(0o700)
+
+
+def test_a_run_killed_while_writing_leaves_the_previous_folder_whole(tmp_path):
+    import signal
+
+    out = tiny_solution().write(tmp_path / "out")
+    run_id = check_run_folder(out)
+    writer = textwrap.dedent(f"""
+        import time
+        import pandas as pd
+        from navfusion.solution import Solution
+
+        def slow(self, path, **kwargs):
+            open(path, "w").write("t,lat,lon\\n0")
+            print("writing", flush=True)
+            time.sleep(60)
+
+        pd.DataFrame.to_csv = slow
+        table = pd.DataFrame({{"t": [0.0], "lat": [1.0], "lon": [2.0]}})
+        Solution(table, {{"filter": "y"}}).write({str(out)!r})
+    """)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen([sys.executable, "-c", writer], stdout=subprocess.PIPE, text=True,
+                            env=env)  # fmt: skip
+    assert proc.stdout.readline().strip() == "writing"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert check_run_folder(out) == run_id  # the previous run, whole
+    assert list(tmp_path.glob(".out.tmp-*"))  # what the killed run left aside ...
+    with output_lock(out):  # ... is removed by the next run holding the folder
+        pass
+    assert not list(tmp_path.glob(".out.tmp-*"))

@@ -202,3 +202,34 @@ def test_absurd_depths_that_once_stopped_the_run_are_refused(clean):
     solution = process(edited("depth", edit), filter=FILTER)
     assert solution.metrics["streams"]["depth"]["refused"] == {"out_of_range": 40}
     assert peak(solution) <= 1.5 * peak(clean)
+
+
+def test_a_duplicate_block_through_the_api_is_fused_once(clean):
+    mission = small_mission()
+    usbl = mission.streams["usbl"]
+    doubled = pd.concat([usbl.iloc[:10], usbl.iloc[5:10], usbl.iloc[10:]], ignore_index=True)
+    streams = {**mission.streams, "usbl": doubled}
+    solution = process(dataclasses.replace(mission, streams=streams), filter=FILTER)
+    entry = solution.metrics["streams"]["usbl"]
+    assert entry["rows"] == len(usbl) + 5 and entry["refused"]["duplicate"] == 5
+    fused = solution.innovations[solution.innovations["stream"] == "usbl"]
+    assert len(fused) == len(usbl)  # each fix gated once, as in the clean run
+    assert peak(solution) == pytest.approx(peak(clean))
+
+
+def test_api_errors_are_mission_errors():
+    mission = small_mission()
+    with pytest.raises(MissionError, match="settings must be a MissionSettings"):
+        process(dataclasses.replace(mission, settings={"datum": {}}), filter=FILTER)
+    broken = {**mission.streams, "dvl": mission.streams["dvl"].drop(columns=["vy"])}
+    with pytest.raises(MissionError, match="required column missing") as info:
+        process(dataclasses.replace(mission, streams=broken), filter=FILTER)
+    assert info.value.column == "vy"
+    with pytest.raises(MissionError, match="must be a pandas DataFrame"):
+        process(dataclasses.replace(mission, streams={**mission.streams, "imu": [1, 2]}))
+    with pytest.raises(MissionError, match="not a stream of the mission format"):
+        process(dataclasses.replace(mission, streams={**mission.streams, "sonar": usbl_like()}))
+
+
+def usbl_like():
+    return small_mission().streams["usbl"]

@@ -112,7 +112,11 @@ def check_output_path(out: str | Path, what: str = "--out") -> Path:
 
 @contextlib.contextmanager
 def output_lock(out: str | Path):
-    """Hold ``.OUT.lock`` beside ``out`` for the duration; refuse if another holds it."""
+    """Hold ``.OUT.lock`` beside ``out`` for the duration; refuse if another holds it.
+
+    Holding it, no other run writes beside ``out``: temporary folders a killed run left
+    there (``.OUT.tmp-*``) are removed.
+    """
     import fcntl
 
     out = Path(out).absolute()
@@ -130,6 +134,8 @@ def output_lock(out: str | Path):
             raise MissionError(out, f"{message}; wait for it or choose another --out") from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        for stale in out.parent.glob(f".{out.name}.tmp-*"):  # left by a killed run
+            shutil.rmtree(stale, ignore_errors=True)
         try:
             yield lock
         finally:
