@@ -403,7 +403,7 @@ def export(
 ) -> None:
     """Export a processed solution as netCDF (CF-1.8), GeoJSON or KML."""
     from navfusion.io.export import export_solution
-    from navfusion.io.output import check_run_folder
+    from navfusion.io.output import check_output_path, check_run_folder
     from navfusion.solution import read_solution
 
     suffix = {"netcdf": "nc", "geojson": "geojson", "kml": "kml"}
@@ -411,6 +411,7 @@ def export(
     target = to or out / f"track.{suffix[format]}"
     if target.is_dir():
         raise MissionError(target, "--to is a folder; give the file to write")
+    check_output_path(target.absolute().parent, "the folder of --to")
     table = read_solution(out)  # refuses a folder that mixes runs
     path = export_solution(table, target, format, run_id=check_run_folder(out))
     console.print(f"-> {path}", soft_wrap=True)
@@ -429,10 +430,13 @@ def report(
     out: Annotated[Path | None, typer.Option(help="HTML file (default: RUN/report.html).")] = None,
 ) -> None:
     """Write the drift report: one self-contained HTML page plus its figures as PNG."""
+    from navfusion.io.output import check_output_path
     from navfusion.report import build_report
 
-    if out is not None and out.is_dir():
-        raise MissionError(out, "--out is a folder; give the HTML file to write")
+    if out is not None:
+        if out.is_dir():
+            raise MissionError(out, "--out is a folder; give the HTML file to write")
+        check_output_path(out.absolute().parent, "the folder of --out")
     console.print(
         f"report -> {build_report(run_or_out, out_html=out, mission=mission)}", soft_wrap=True
     )

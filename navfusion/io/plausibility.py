@@ -43,6 +43,7 @@ EARTH_RADIUS = 6_371_000.0  # m, for the distance to the datum (equirectangular)
 MOSTLY = 0.5  # above this fraction of a column's finite rows, a fault is a unit mistake
 MIN_OVERLAP = 0.5  # a stream with less of its rows inside the reference span is flagged
 SAMPLES_FOR_SNIFF = 10  # no unit verdict on fewer finite rows than this
+SNIFF_ROWS = 20_000  # the IMU's unit sniff reads every k-th row, k = rows // this
 POSITION_STREAMS = ("usbl", "gnss", "navlog")
 DEPTH_STREAMS = ("depth", "usbl", "navlog")
 IMU_GYRO = ("gyro_x", "gyro_y", "gyro_z")
@@ -94,8 +95,9 @@ class _Checker:
     def imu(self, frame: pd.DataFrame) -> None:
         file = self.file("imu")
         t = frame["t"].to_numpy(float)
+        every = slice(None, None, max(1, t.size // SNIFF_ROWS))  # the unit sniff's sample
         if t.size >= SAMPLES_FOR_SNIFF:
-            dt = float(np.median(np.diff(t)))
+            dt = float(np.median(np.diff(t)[every]))
             if 1.0 <= dt <= 1000.0:
                 raise _unit_error(file, "t", f"the median interval is {dt:g} s ({1 / dt:g} Hz), "
                                   f"no strapdown IMU is that slow: t likely in milliseconds "
@@ -107,10 +109,11 @@ class _Checker:
         with np.errstate(invalid="ignore"):
             over_g = np.abs(gyro) > gyro_range  # inf included
             over_a = np.abs(accel) > accel_range
-        good = finite & ~over_g.any(axis=1) & ~over_a.any(axis=1)
-        self._accel_units(file, accel, good, accel_range, over_a)
-        self._gyro_units(file, t, gyro, good, gyro_range, over_g)
-        self.mark("imu", over_g.any(axis=1) | over_a.any(axis=1))
+        bad = over_g.any(axis=1) | over_a.any(axis=1)
+        good = finite & ~bad
+        self._accel_units(file, accel[every], good[every], accel_range, over_a[every])
+        self._gyro_units(file, t[every], gyro[every], good[every], gyro_range, over_g[every])
+        self.mark("imu", bad)
 
     def _accel_units(self, file, accel, good, accel_range, over) -> None:
         present = np.isfinite(accel).all(axis=1)
