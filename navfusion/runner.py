@@ -61,7 +61,7 @@ class _Steps:
         if self.bar is not None:
             self.bar.advance(self.task)
             if line:
-                self.bar.console.print(line, highlight=False, soft_wrap=True)
+                self.bar.console.print(line, markup=False, highlight=False, soft_wrap=True)
 
     def runs(self, total: int):
         """A callback advancing a bar over the campaign's runs, or None without progress."""

@@ -80,6 +80,22 @@ def apply_to_streams(streams: dict, intake: Intake | None, t_start: float | None
     ``out_of_range``. IMU rows before ``t_start`` (the filter's first epoch) are left
     where the filter put them (``outside_span``); ``stream_t`` maps stream to its t.
     Empty streams get an entry with zero rows.
+
+    Parameters
+    ----------
+    streams : dict
+        metrics.json ``streams`` as the filter counted them.
+    intake : Intake or None
+        What the loader and the plausibility checks did.
+    t_start : float or None
+        The filter's first epoch (metrics.json ``initialization.t``).
+    stream_t : dict or None
+        stream -> its t (only the IMU's is read).
+
+    Returns
+    -------
+    dict
+        The new ``streams``; ``rows = used + sum(refused) + outside_span`` holds for each.
     """
     out = {name: {**entry, "refused": dict(entry.get("refused", {}))}
            for name, entry in streams.items()}  # fmt: skip

@@ -40,13 +40,30 @@ DERIVED = ("track.", "report.", "report-")
 
 
 def new_run_id() -> str:
-    """A run id: UTC time to the second and 8 random hex digits (sortable, unique)."""
+    """A run id: UTC time to the second and 8 random hex digits (sortable, unique).
+
+    Returns
+    -------
+    str
+        e.g. ``20261221T123129Z-47bee588``.
+    """
     return f"{dt.datetime.now(dt.UTC):%Y%m%dT%H%M%SZ}-{uuid.uuid4().hex[:8]}"
 
 
 def json_safe(value):
     """``value`` with NaN and infinities as None and numpy scalars as Python numbers, so
-    that json.dump writes valid JSON (RFC 8259 has no NaN)."""
+    that json.dump writes valid JSON (RFC 8259 has no NaN).
+
+    Parameters
+    ----------
+    value : object
+        Nested dicts, lists, tuples, numpy arrays and scalars.
+
+    Returns
+    -------
+    object
+        The same structure in plain Python types.
+    """
     if isinstance(value, dict):
         return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -61,14 +78,33 @@ def json_safe(value):
 
 
 def write_json(path: Path, value) -> None:
-    """Write ``value`` as strict JSON (NaN written as null)."""
+    """Write ``value`` as strict JSON (NaN written as null).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file to write.
+    value : object
+        What to write (through ``json_safe``).
+    """
     with path.open("w") as fh:
         json.dump(json_safe(value), fh, indent=2, allow_nan=False)
         fh.write("\n")
 
 
 def sha256(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
+    """Hex SHA-256 of a file's bytes (FIPS 180-4, hashlib).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+    """
     digest = hashlib.sha256()
     with path.open("rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -116,6 +152,16 @@ def output_lock(out: str | Path):
 
     Holding it, no other run writes beside ``out``: temporary folders a killed run left
     there (``.OUT.tmp-*``) are removed.
+
+    Parameters
+    ----------
+    out : path
+        The output folder.
+
+    Returns
+    -------
+    context manager
+        Yields the lock file's path; MissionError when another process holds it.
     """
     import fcntl
 
@@ -158,6 +204,18 @@ def staging_folder(out: str | Path, run_id: str):
     the new one renamed in, files of the old one that are not run outputs are moved
     over, and the old one is removed. On an error the temporary folder is removed and
     ``out`` is untouched.
+
+    Parameters
+    ----------
+    out : path
+        The output folder.
+    run_id : str
+        The run id the manifest records.
+
+    Returns
+    -------
+    context manager
+        Yields the temporary folder to write into.
     """
     out = Path(out)
     out.absolute().parent.mkdir(parents=True, exist_ok=True)
@@ -172,7 +230,15 @@ def staging_folder(out: str | Path, run_id: str):
 
 
 def write_manifest(folder: Path, run_id: str) -> None:
-    """manifest.json: the run id and each file's size and SHA-256 (sorted by name)."""
+    """Write manifest.json: the run id and each file's size and SHA-256 (sorted by name).
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        The folder whose files it lists.
+    run_id : str
+        The run id.
+    """
     files = {}
     for path in sorted(folder.iterdir()):
         if path.is_file() and path.name != MANIFEST:
@@ -181,7 +247,15 @@ def write_manifest(folder: Path, run_id: str) -> None:
 
 
 def replace_folder(new: Path, out: Path) -> None:
-    """Rename ``new`` onto ``out``, keeping the files of ``out`` that are not run outputs."""
+    """Rename ``new`` onto ``out``, keeping the files of ``out`` that are not run outputs.
+
+    Parameters
+    ----------
+    new : pathlib.Path
+        The complete new folder.
+    out : pathlib.Path
+        Where it goes; its run outputs and derived products (track.*, report*) are dropped.
+    """
     if not out.exists():
         os.rename(new, out)
         return
@@ -200,7 +274,20 @@ def replace_folder(new: Path, out: Path) -> None:
 
 
 def write_file_atomic(path: str | Path, write) -> Path:
-    """Call ``write(tmp_path)`` for a temporary file beside ``path``, then rename it in."""
+    """Call ``write(tmp_path)`` for a temporary file beside ``path``, then rename it in.
+
+    Parameters
+    ----------
+    path : path
+        The file to write.
+    write : callable
+        Writes the content to the path it is given.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     path = Path(path)
     path.absolute().parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.absolute().parent)
