@@ -167,3 +167,29 @@ def test_a_clean_run_has_no_verdict_and_strict_passes(mission_dir, tmp_path):
                     "--strict")  # fmt: skip
     assert result.exit_code == 0, result.output
     assert "verdicts: none" in result.output
+
+
+def test_a_stream_the_system_refuses_to_read_is_one_line(mission_dir, tmp_path, monkeypatch):
+    """As root every file is readable, so the refusal is the system's, simulated."""
+    import pathlib
+
+    real_open = pathlib.Path.open
+
+    def refuse(self, *args, **kwargs):
+        if self.name == "usbl.csv":
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_open(self, *args, **kwargs)
+
+    monkeypatch.setattr(pathlib.Path, "open", refuse)
+    line = one_error_line(invoke("validate", mission_dir))
+    assert f"{mission_dir / 'usbl.csv'}: unreadable: Permission denied" in line
+
+
+def test_a_rate_that_leaves_nan_figures_writes_valid_json(tmp_path):
+    from robust_mission import small_mission
+
+    from navfusion.pipeline import process
+
+    out = process(small_mission(), filter=FILTER, rate_hz=1e-9).write(tmp_path / "o")
+    text = (out / "metrics.json").read_text()
+    json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in metrics.json"))
