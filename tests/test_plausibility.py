@@ -233,3 +233,18 @@ def test_api_errors_are_mission_errors():
 
 def usbl_like():
     return small_mission().streams["usbl"]
+
+
+def test_a_loaded_mission_processed_twice_is_checked_both_times(tmp_path):
+    from robust_mission import write_small_mission
+
+    root = write_small_mission(tmp_path / "m")
+    imu = pd.read_csv(root / "imu.csv")
+    imu.loc[5000, "gyro_x"] = 1000.0
+    imu.to_csv(root / "imu.csv", index=False)
+    loaded = load_mission(root)
+    for _ in range(2):
+        solution = process(loaded, filter=FILTER)
+        assert solution.metrics["streams"]["imu"]["refused"] == {"out_of_range": 1}
+    assert loaded.streams["imu"].loc[5000, "gyro_x"] == 1000.0  # the caller's table kept
+    assert not loaded.intake.plausible

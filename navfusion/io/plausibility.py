@@ -22,6 +22,7 @@ mistake (docs/mission-format.md, "General rules"):
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from pathlib import Path
 
@@ -291,23 +292,26 @@ def _distance(lat, lon, lat0: float, lon0: float) -> np.ndarray:
 
 
 def check_plausible(mission, intake: Intake):
-    """The mission with its impossible samples set to NaN (a new Mission when any is).
+    """The mission with its impossible samples set to NaN, as a new Mission.
 
-    Raises MissionError for a unit mistake or a stream on another clock. The refused rows
-    are added to ``intake.out_of_range``; the input tables are never modified.
+    Raises MissionError for a unit mistake or a stream on another clock. The new mission's
+    intake is a copy of ``intake`` with the refused rows (``out_of_range``) and the
+    warnings added; neither the input tables nor ``intake`` are modified, so the same
+    mission can be checked (and processed) again.
 
     Parameters
     ----------
     mission : navfusion.io.Mission
         A mission that passed the contract's checks.
     intake : Intake
-        Where the refusals and warnings are recorded.
+        What the loader recorded (rows dropped, files).
 
     Returns
     -------
     navfusion.io.Mission
-        ``mission`` itself when nothing was refused, else a copy with new tables.
+        The checked mission, with new tables where samples were refused and its intake.
     """
+    intake = copy.deepcopy(intake)
     check = _Checker(mission, intake)
     check.clocks()
     streams = mission.streams
@@ -323,7 +327,7 @@ def check_plausible(mission, intake: Intake):
             check.depth(name, streams[name])
     intake.plausible = True
     if not check.refuse:
-        return mission
+        return dataclasses.replace(mission, intake=intake)
     new = dict(streams)
     for name, mask in check.refuse.items():
         intake.refuse(name, mask)
@@ -333,4 +337,4 @@ def check_plausible(mission, intake: Intake):
             columns = list(DVL_VELOCITY)
         frame.loc[mask, columns] = np.nan
         new[name] = frame
-    return dataclasses.replace(mission, streams=new)
+    return dataclasses.replace(mission, streams=new, intake=intake)
