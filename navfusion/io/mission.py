@@ -535,12 +535,15 @@ def save_mission(mission: Mission, path: str | Path, format: str = "csv") -> Pat
                     root / f"{name}.{other}", f"exists; would conflict with {file.name}"
                 )
         tables[file] = _checked_table(frame, name, file)
+    from navfusion.io.output import write_file_atomic
+
     root.mkdir(parents=True, exist_ok=True)
-    with (root / SETTINGS_FILE).open("wb") as fh:
-        tomli_w.dump(settings_to_toml_dict(mission.settings), fh)
-    for file, table in tables.items():
+    toml = tomli_w.dumps(settings_to_toml_dict(mission.settings))
+    write_file_atomic(root / SETTINGS_FILE, lambda tmp: tmp.write_text(toml, encoding="utf-8"))
+    options = pacsv.WriteOptions(quoting_style="needed")
+    for file, table in tables.items():  # each file written aside and renamed in: whole or old
         if format == "csv":
-            pacsv.write_csv(table, file, write_options=pacsv.WriteOptions(quoting_style="needed"))
+            write_file_atomic(file, lambda tmp, t=table: pacsv.write_csv(t, tmp, options))
         else:
-            pq.write_table(table, file)
+            write_file_atomic(file, lambda tmp, t=table: pq.write_table(t, tmp))
     return root
