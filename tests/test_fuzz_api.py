@@ -75,8 +75,15 @@ def _corrupt(mission, data):
         elif op == "drop_stream":
             streams.pop(name)
             continue
-        elif op == "settings":
-            settings_obj = data.draw(st.sampled_from([None, {"datum": {}}, settings_obj]))
+        elif op == "settings":  # not settings, or settings edited past their validation
+            s = settings_obj
+            bad_dvl = s.dvl.model_copy(update={"sigma": -1.0}) if hasattr(s, "dvl") else None
+            bad_datum = s.datum.model_copy(update={"lat": 200.0}) if hasattr(s, "datum") else None
+            edits = [None, {"datum": {}}, s]
+            if bad_dvl is not None:
+                edits += [s.model_copy(update={"dvl": bad_dvl}),
+                          s.model_copy(update={"datum": bad_datum})]  # fmt: skip
+            settings_obj = data.draw(st.sampled_from(edits), label="settings")
         elif op == "block":
             frame = pd.concat([frame, frame.iloc[row : row + 5]], ignore_index=True)
         streams[name] = frame
