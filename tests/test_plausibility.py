@@ -248,3 +248,20 @@ def test_a_loaded_mission_processed_twice_is_checked_both_times(tmp_path):
         assert solution.metrics["streams"]["imu"]["refused"] == {"out_of_range": 1}
     assert loaded.streams["imu"].loc[5000, "gyro_x"] == 1000.0  # the caller's table kept
     assert not loaded.intake.plausible
+
+
+def test_adcp_bins_are_checked_against_the_rating():
+    mission = small_mission()
+    t = mission.streams["dvl"]["t"].to_numpy()[:50]
+    bins = {"bin": np.tile([0, 1], 50), "range": np.tile([1.0, 1.5], 50)}
+    adcp = pd.DataFrame({"t": np.repeat(t, 2), "direction": "down", **bins, "vx": -1.5,
+                         "vy": 0.0, "vz": 0.0})  # fmt: skip
+    spiked = adcp.copy()
+    spiked.loc[7, "vx"] = 80.0
+    streams = {**mission.streams, "adcp": spiked}
+    checked = prepare_mission(dataclasses.replace(mission, streams=streams))
+    assert checked.intake.counts() == {"adcp": {"out_of_range": 1}}
+    assert np.isnan(checked.streams["adcp"].loc[7, "vx"])
+    adcp["vx"] = adcp["vx"] * 100.0
+    err = refusal(dataclasses.replace(mission, streams={**mission.streams, "adcp": adcp}))
+    assert (err.file, err.column) == ("mission/adcp", "vx") and "cm/s" in err.message

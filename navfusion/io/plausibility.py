@@ -5,7 +5,7 @@ values of the right form that no sensor can report, and columns whose values bet
 mistake (docs/mission-format.md, "General rules"):
 
 - a sample beyond what its sensor can report (|gyro| or |accel| beyond the IMU's stated
-  range, a DVL speed beyond its rating, a depth above the surface by more than 2 m or
+  range, a DVL or ADCP speed beyond its rating, a depth above the surface by more than 2 m or
   below the deepest ocean, a position fix far from the datum or with a per-fix
   ``sigma_h`` <= 0 or infinite) is **refused** ``out_of_range``: its row is set to NaN,
   which the filter bridges (IMU) or skips (aids) as a missing value, and the intake
@@ -183,8 +183,9 @@ class _Checker:
 
     # ---------------------------------------------------------------- aids
 
-    def dvl(self, frame: pd.DataFrame) -> None:
-        file = self.file("dvl")
+    def velocity(self, name: str, frame: pd.DataFrame) -> None:
+        """DVL bottom track or ADCP water track (per bin) against the DVL's rating."""
+        file = self.file(name)
         rating = self.mission.settings.dvl.velocity_range
         speed = _norm(frame, DVL_VELOCITY)
         present = np.isfinite(speed)
@@ -197,7 +198,7 @@ class _Checker:
             raise _unit_error(file, "vx", f"the median speed is {median:.3g}, beyond the DVL's "
                               f"rating of {rating:g} m/s ([dvl] velocity_range): likely "
                               f"{guess}")  # fmt: skip
-        self.mark("dvl", over)
+        self.mark(name, over)
 
     def depth(self, name: str, frame: pd.DataFrame) -> None:
         if "depth" not in frame:
@@ -317,8 +318,9 @@ def check_plausible(mission, intake: Intake):
     streams = mission.streams
     if streams.get("imu") is not None:
         check.imu(streams["imu"])
-    if streams.get("dvl") is not None:
-        check.dvl(streams["dvl"])
+    for name in ("dvl", "adcp"):
+        if streams.get(name) is not None:
+            check.velocity(name, streams[name])
     for name in POSITION_STREAMS:
         if streams.get(name) is not None:
             check.position(name, streams[name])
