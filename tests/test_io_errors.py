@@ -5,6 +5,7 @@ import pytest
 
 from navfusion.errors import MissionError
 from navfusion.io import load_mission
+from navfusion.io.mission import prepare_mission
 
 TOML = "[datum]\nlat = -41.2\nlon = 146.9\n"
 IMU_HEADER = "t,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z\n"
@@ -153,7 +154,11 @@ def test_empty_file(tmp_path):
 def test_zero_byte_optional_stream_is_absent_with_a_note(tmp_path):
     mission = load_mission(mission_with(tmp_path, depth_csv=""))
     assert "depth" not in mission and mission.intake.empty == ["depth"]
-    assert "depth: 0-byte file, treated as absent" in mission.intake.lines()
+    assert "warning: depth: no rows, treated as absent" in mission.intake.lines()
+    (tmp_path / "depth.csv").write_text("t,depth\n")  # a header alone: read, then absent
+    assert len(load_mission(tmp_path).get("depth")) == 0
+    checked = prepare_mission(load_mission(tmp_path))
+    assert "depth" not in checked and checked.intake.empty == ["depth"]
 
 
 def test_bad_mission_toml_key_is_reported_by_load_mission(tmp_path):

@@ -26,7 +26,8 @@ class Intake:
 
     ``dropped`` maps stream -> reason -> rows no longer in the table (``duplicate``,
     ``truncated``); ``out_of_range`` maps stream -> bool mask over the table's rows that
-    were set to NaN; ``empty`` lists 0-byte optional stream files treated as absent;
+    were set to NaN; ``empty`` lists optional streams without a row (a 0-byte file, a
+    header alone, an empty table) treated as absent;
     ``warnings`` are one-line notes for the console and metrics.json; ``files`` maps
     stream -> the file it was read from (for messages).
     """
@@ -66,7 +67,7 @@ class Intake:
         for stream, reasons in self.counts().items():
             what = ", ".join(f"{n} {reason}" for reason, n in sorted(reasons.items()))
             lines.append(f"{stream}: {what} (refused before filtering)")
-        lines.extend(f"{name}: 0-byte file, treated as absent" for name in self.empty)
+        lines.extend(f"warning: {name}: no rows, treated as absent" for name in self.empty)
         return lines + list(self.warnings)
 
 

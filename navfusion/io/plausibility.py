@@ -313,6 +313,11 @@ def check_plausible(mission, intake: Intake):
         The checked mission, with new tables where samples were refused and its intake.
     """
     intake = copy.deepcopy(intake)
+    empty = [n for n, f in mission.streams.items() if n != "imu" and not len(f)]
+    if empty:  # a header alone or an empty table: absent, as a 0-byte file
+        intake.empty.extend(empty)
+        kept = {n: f for n, f in mission.streams.items() if n not in empty}
+        mission = dataclasses.replace(mission, streams=kept)
     check = _Checker(mission, intake)
     check.clocks()
     streams = mission.streams
