@@ -171,7 +171,10 @@ def planted_cells(draw):
     row = draw(st.integers(0, n - 1))
     col = draw(st.integers(0, len(columns) - 1))
     text[row][col] = draw(st.sampled_from(["abc", "1.2.3", "0x10", "--1", "1e", "é", "1_000"]))
-    return name, ",".join(columns) + "\n" + "\n".join(",".join(r) for r in text), row, columns[col]
+    # a whole file (final newline): a last row without it that stops mid-number ("1e") is
+    # a cut row, dropped and counted (tests/test_io_errors.py), not a bad cell
+    body = "\n".join(",".join(r) for r in text) + "\n"
+    return name, ",".join(columns) + "\n" + body, row, columns[col]
 
 
 def _check_planted(case):
