@@ -201,3 +201,16 @@ def test_a_run_killed_while_writing_leaves_the_previous_folder_whole(tmp_path):
     with output_lock(out):  # ... is removed by the next run holding the folder
         pass
     assert not list(tmp_path.glob(".out.tmp-*"))
+
+
+def test_exported_tracks_carry_the_run_id(tmp_path):
+    from navfusion.io.export import export_solution
+
+    out = tiny_solution().write(tmp_path / "out")
+    run_id = check_run_folder(out)
+    table = read_solution(out)
+    track = export_solution(table, out / "track.geojson", "geojson", run_id=run_id)
+    assert json.loads(track.read_text())["navfusion_run_id"] == run_id
+    kml = export_solution(table, out / "track.kml", "kml", run_id=run_id).read_text()
+    assert f"<description>navfusion run {run_id}</description>" in kml
+    assert check_run_folder(out) == run_id  # a derived file does not unmake the run
