@@ -265,3 +265,22 @@ def test_adcp_bins_are_checked_against_the_rating():
     adcp["vx"] = adcp["vx"] * 100.0
     err = refusal(dataclasses.replace(mission, streams={**mission.streams, "adcp": adcp}))
     assert (err.file, err.column) == ("mission/adcp", "vx") and "cm/s" in err.message
+
+
+def test_tables_replaced_after_loading_or_checking_are_checked_again(tmp_path):
+    from robust_mission import write_small_mission
+
+    loaded = load_mission(write_small_mission(tmp_path / "m"))
+    checked = prepare_mission(loaded)
+    assert prepare_mission(checked) is checked  # nothing replaced: not checked twice
+    dvl = loaded.streams["dvl"].iloc[::-1].reset_index(drop=True)  # t backwards
+    for mission in (loaded, checked):
+        replaced = dataclasses.replace(mission, streams={**mission.streams, "dvl": dvl})
+        with pytest.raises(MissionError, match="t not sorted") as info:
+            prepare_mission(replaced)
+        assert info.value.column == "t"
+    spiked = loaded.streams["dvl"].copy()
+    spiked.loc[3, "vx"] = 99.0
+    again = prepare_mission(dataclasses.replace(checked, streams={**checked.streams,
+                                                                  "dvl": spiked}))  # fmt: skip
+    assert again.intake.counts() == {"dvl": {"out_of_range": 1}}

@@ -38,6 +38,31 @@ class Intake:
     warnings: list[str] = field(default_factory=list)
     files: dict[str, object] = field(default_factory=dict)
     plausible: bool = False  # the plausibility checks have run
+    # the tables (and settings) the checks passed, by identity: a Mission whose tables were
+    # replaced since (dataclasses.replace) is checked again
+    loaded: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
+    verified: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
+    settings: object = field(default=None, repr=False, compare=False)
+
+    def copy(self) -> Intake:
+        """An independent copy (the tables it refers to are shared, not copied)."""
+        return Intake(
+            dropped={k: Counter(v) for k, v in self.dropped.items()},
+            out_of_range=dict(self.out_of_range), empty=list(self.empty),
+            warnings=list(self.warnings), files=dict(self.files), plausible=self.plausible,
+            loaded=dict(self.loaded), verified=dict(self.verified), settings=self.settings,
+        )  # fmt: skip
+
+    def passed(self, mission) -> bool:
+        """Whether ``mission`` holds exactly the tables and settings the checks passed."""
+        streams = mission.streams
+        return (
+            self.plausible
+            and self.settings is mission.settings
+            and isinstance(streams, dict)
+            and streams.keys() == self.verified.keys()
+            and all(streams[n] is f for n, f in self.verified.items())
+        )
 
     def drop(self, stream: str, reason: str, count: int) -> None:
         """Count ``count`` rows of ``stream`` dropped for ``reason``."""

@@ -428,6 +428,7 @@ def load_mission(path: str | Path) -> Mission:
     # the arrow tables are gone, but arrow's allocator keeps what decoding them took
     # (140-370 MB after reading four hours of 200 Hz IMU): give it back
     pa.default_memory_pool().release_unused()
+    intake.loaded = dict(streams)
     return Mission(settings, streams, root, intake)
 
 
@@ -443,10 +444,11 @@ def prepare_mission(mission: Mission) -> Mission:
 
     Settings must be MissionSettings, streams a dict of contract stream names to
     DataFrames; each table is typed and checked by the reader's rules (exact duplicate
-    rows dropped and counted). A Mission that came from ``load_mission`` (it has an
-    ``intake``) skips that. Then the plausibility checks run
-    (navfusion.io.plausibility), once: what ``navfusion validate`` and ``navfusion
-    process`` add to the contract's checks.
+    rows dropped and counted); tables as ``load_mission`` read them (the same objects)
+    skip that. Then the plausibility checks run (navfusion.io.plausibility): what
+    ``navfusion validate`` and ``navfusion process`` add to the contract's checks. A
+    mission this returned is returned as it is, unless its tables or settings were
+    replaced since.
 
     Parameters
     ----------
@@ -460,12 +462,9 @@ def prepare_mission(mission: Mission) -> Mission:
     """
     if not isinstance(mission, Mission):
         raise MissionError("mission", f"not a Mission but a {type(mission).__name__}")
-    if mission.intake is not None:
-        if mission.intake.plausible:
-            return mission
-        from navfusion.io.plausibility import check_plausible
-
-        return check_plausible(mission, mission.intake)
+    before = mission.intake
+    if before is not None and before.passed(mission):
+        return mission
     where = Path(mission.path) if mission.path is not None else Path("mission")
     if not isinstance(mission.settings, MissionSettings):
         raise MissionError(where / SETTINGS_FILE, "settings must be a MissionSettings "
@@ -479,15 +478,22 @@ def prepare_mission(mission: Mission) -> Mission:
     if not isinstance(mission.streams, dict):
         raise MissionError(where, "streams must be a dict of stream name to DataFrame")
     intake = Intake()
+    if before is not None:  # what the reader dropped from the tables it read
+        intake.files, intake.empty = dict(before.files), list(before.empty)
     streams = {}
     for name, frame in mission.streams.items():
         file = where / f"{name}"
+        if before is not None and before.loaded.get(name) is frame:
+            streams[name] = intake.loaded[name] = frame  # as load_mission read it
+            if name in before.dropped:
+                intake.dropped[name] = before.dropped[name].copy()
+            continue
         if name not in STREAMS:
             raise MissionError(file, f"not a stream of the mission format ({', '.join(STREAMS)})")
         if not isinstance(frame, pd.DataFrame):
             raise MissionError(file, f"a stream must be a pandas DataFrame, not "
                                f"{type(frame).__name__}")  # fmt: skip
-        intake.files[name] = file
+        intake.files.setdefault(name, file)
         schema = STREAMS[name]
         if not all(isinstance(c, str) for c in frame.columns):
             raise MissionError(file, "column names must be text")

@@ -22,7 +22,6 @@ mistake (docs/mission-format.md, "General rules"):
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from pathlib import Path
 
@@ -312,7 +311,7 @@ def check_plausible(mission, intake: Intake):
     navfusion.io.Mission
         The checked mission, with new tables where samples were refused and its intake.
     """
-    intake = copy.deepcopy(intake)
+    intake = intake.copy()
     empty = [n for n, f in mission.streams.items() if n != "imu" and not len(f)]
     if empty:  # a header alone or an empty table: absent, as a 0-byte file
         intake.empty.extend(empty)
@@ -333,7 +332,9 @@ def check_plausible(mission, intake: Intake):
         if streams.get(name) is not None:
             check.depth(name, streams[name])
     intake.plausible = True
+    intake.settings = mission.settings
     if not check.refuse:
+        intake.verified = dict(mission.streams)
         return dataclasses.replace(mission, intake=intake)
     new = dict(streams)
     for name, mask in check.refuse.items():
@@ -344,4 +345,5 @@ def check_plausible(mission, intake: Intake):
             columns = list(DVL_VELOCITY)
         frame.loc[mask, columns] = np.nan
         new[name] = frame
+    intake.verified = dict(new)
     return dataclasses.replace(mission, streams=new, intake=intake)
