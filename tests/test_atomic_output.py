@@ -214,3 +214,25 @@ def test_exported_tracks_carry_the_run_id(tmp_path):
     kml = export_solution(table, out / "track.kml", "kml", run_id=run_id).read_text()
     assert f"<description>navfusion run {run_id}</description>" in kml
     assert check_run_folder(out) == run_id  # a derived file does not unmake the run
+
+
+def test_a_folder_with_other_files_is_refused_while_half_replaced(tmp_path, monkeypatch):
+    import navfusion.io.output as output
+
+    out = tiny_solution().write(tmp_path / "out")
+    (out / "notes.txt").write_text("mine")
+    real_replace = os.replace
+    calls = []
+
+    def stop_after_one(src, dst):
+        if calls:
+            raise OSError(5, "Input/output error")
+        calls.append(dst)
+        real_replace(src, dst)
+
+    monkeypatch.setattr(output.os, "replace", stop_after_one)
+    with pytest.raises(OSError):
+        tiny_solution().write(out)
+    with pytest.raises(MissionError, match="incomplete"):
+        check_run_folder(out)  # half old, half new: never taken for a run
+    assert (out / "notes.txt").read_text() == "mine"

@@ -1,11 +1,12 @@
 """Output folders that are whole or absent: checked, locked, written aside, renamed in.
 
-A run writes into a temporary folder beside ``--out`` (``.OUT.tmp-RUNID``) and renames it
-into place, so a kill leaves either the previous outputs or the new ones, never a mix.
-The previous folder's own run outputs go (a stale currents.csv from another filter must
-not survive); files that are not run outputs (a user's notes, a mission subfolder) are
-carried over. A lock file beside the folder (``.OUT.lock``, held with ``flock``, which
-the system releases when its process dies) refuses a second run on the same folder.
+A run writes into a temporary folder beside ``--out`` (``.OUT.tmp-*``) and renames it into
+place (``replace_folder``), so a kill leaves the previous outputs, the new ones, or a folder
+refused as incomplete, never a mix taken for a run. The previous folder's own run outputs
+go (a stale currents.csv from another filter must not survive); files that are not run
+outputs (a user's notes, a mission subfolder) stay. A lock file beside the folder
+(``.OUT.lock``, held with ``flock``, which the system releases when its process dies)
+refuses a second run on the same folder.
 
 Every run folder holds ``manifest.json``: the run id and, for each file the run wrote,
 its size and SHA-256. ``check_run_folder`` refuses a folder whose files do not all belong
@@ -200,10 +201,8 @@ def staging_folder(out: str | Path, run_id: str):
     """A temporary folder beside ``out`` to write into; renamed onto ``out`` on success.
 
     On leaving without an error, the folder gets ``manifest.json`` (run id, and size and
-    SHA-256 of every file in it) and replaces ``out``: the old folder is renamed aside,
-    the new one renamed in, files of the old one that are not run outputs are moved
-    over, and the old one is removed. On an error the temporary folder is removed and
-    ``out`` is untouched.
+    SHA-256 of every file in it) and replaces ``out`` (``replace_folder``). On an error
+    the temporary folder is removed and ``out`` is untouched.
 
     Parameters
     ----------
@@ -247,7 +246,13 @@ def write_manifest(folder: Path, run_id: str) -> None:
 
 
 def replace_folder(new: Path, out: Path) -> None:
-    """Rename ``new`` onto ``out``, keeping the files of ``out`` that are not run outputs.
+    """Put the complete folder ``new`` in the place of ``out``.
+
+    When ``out`` holds nothing but run outputs it is swapped whole (two renames). When it
+    also holds other files (a user's notes, a mission), those stay where they are: the old
+    manifest goes first, then the old run outputs, then the new files are renamed in and
+    the new manifest last, so that until the end the folder is refused as incomplete
+    (check_run_folder), never taken for either run.
 
     Parameters
     ----------
@@ -259,18 +264,24 @@ def replace_folder(new: Path, out: Path) -> None:
     if not out.exists():
         os.rename(new, out)
         return
-    old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.absolute().parent))
-    old.rmdir()
-    os.rename(out, old)
-    try:
-        os.rename(new, out)
-    except OSError:
-        os.rename(old, out)
-        raise
-    for entry in old.iterdir():
-        if not _is_run_file(entry.name) and not (out / entry.name).exists():
-            os.rename(entry, out / entry.name)
-    shutil.rmtree(old, ignore_errors=True)
+    if all(_is_run_file(entry.name) for entry in out.iterdir()):
+        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.absolute().parent))
+        old.rmdir()
+        os.rename(out, old)
+        try:
+            os.rename(new, out)
+        except OSError:
+            os.rename(old, out)
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+        return
+    (out / MANIFEST).unlink(missing_ok=True)
+    for entry in out.iterdir():
+        if _is_run_file(entry.name) and entry.is_file():
+            entry.unlink()
+    for entry in sorted(new.iterdir(), key=lambda e: e.name == MANIFEST):
+        os.replace(entry, out / entry.name)
+    new.rmdir()
 
 
 def write_file_atomic(path: str | Path, write) -> Path:
