@@ -5,6 +5,7 @@ import pytest
 
 from navfusion.errors import MissionError
 from navfusion.io import load_mission
+from navfusion.io.mission import prepare_mission
 
 TOML = "[datum]\nlat = -41.2\nlon = 146.9\n"
 IMU_HEADER = "t,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z\n"
@@ -97,10 +98,17 @@ def test_t_must_be_sorted(tmp_path):
 
 
 def test_duplicate_t(tmp_path):
-    root = mission_with(tmp_path, usbl_csv="t,lat,lon\n0,1,1\n5,1,1\n5,1,1\n")
+    root = mission_with(tmp_path, usbl_csv="t,lat,lon\n0,1,1\n5,1,1\n5,1,2\n")
     err = load_error(root)
     assert_where(err, root / "usbl.csv", 3, "t")
     assert "duplicate" in err.message and "row 2" in err.message
+
+
+def test_exact_duplicate_row_is_dropped_and_counted(tmp_path):
+    root = mission_with(tmp_path, usbl_csv="t,lat,lon\n0,1,1\n5,1,1\n5,1,1\n")
+    mission = load_mission(root)
+    assert mission.get("usbl")["t"].tolist() == [0.0, 5.0]
+    assert mission.intake.counts() == {"usbl": {"duplicate": 1}}
 
 
 def test_adcp_key_is_t_direction_bin(tmp_path):
@@ -138,9 +146,19 @@ def test_column_named_twice(tmp_path):
 
 
 def test_empty_file(tmp_path):
-    root = mission_with(tmp_path, depth_csv="")
+    root = mission_with(tmp_path, imu_csv="")
     err = load_error(root)
-    assert err.file == str(root / "depth.csv") and "no header" in err.message
+    assert err.file == str(root / "imu.csv") and "no header" in err.message
+
+
+def test_zero_byte_optional_stream_is_absent_with_a_note(tmp_path):
+    mission = load_mission(mission_with(tmp_path, depth_csv=""))
+    assert "depth" not in mission and mission.intake.empty == ["depth"]
+    assert "warning: depth: no rows, treated as absent" in mission.intake.lines()
+    (tmp_path / "depth.csv").write_text("t,depth\n")  # a header alone: read, then absent
+    assert len(load_mission(tmp_path).get("depth")) == 0
+    checked = prepare_mission(load_mission(tmp_path))
+    assert "depth" not in checked and checked.intake.empty == ["depth"]
 
 
 def test_bad_mission_toml_key_is_reported_by_load_mission(tmp_path):
@@ -153,3 +171,21 @@ def test_missing_values_in_data_columns_are_not_errors(tmp_path):
     text = "t,vx,vy,vz,altitude\n0,,NaN,nan,\n1, 0.5 ,0,0,12\n"
     dvl = load_mission(mission_with(tmp_path, dvl_csv=text)).get("dvl")
     assert dvl.iloc[0].isna().sum() == 4 and dvl["vx"].iloc[1] == 0.5
+
+
+@pytest.mark.parametrize("cut", ["5,1", "5,1,1.5e", "5,1,-"])
+def test_a_cut_last_row_is_dropped_and_counted(tmp_path, cut):
+    root = mission_with(tmp_path, usbl_csv="t,lat,lon\n0,1,1\n2,1,1\n" + cut)
+    mission = load_mission(root)
+    assert mission.get("usbl")["t"].tolist() == [0.0, 2.0]
+    assert mission.intake.counts() == {"usbl": {"truncated": 1}}
+
+
+def test_a_whole_last_row_without_newline_is_kept(tmp_path):
+    root = mission_with(tmp_path, usbl_csv="t,lat,lon\n0,1,1\n2,1,1.5")
+    assert load_mission(root).get("usbl")["lon"].tolist() == [1.0, 1.5]
+
+
+def test_a_bad_last_cell_that_is_no_cut_number_is_still_an_error(tmp_path):
+    err = load_error(mission_with(tmp_path, usbl_csv="t,lat,lon\n0,1,1\n2,1,abc"))
+    assert_where(err, tmp_path / "usbl.csv", 2, "lon")
