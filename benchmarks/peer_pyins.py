@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.metadata
 import math
 import sys
 import time
@@ -128,7 +129,8 @@ class ChiSquareGate:
 
     NIS = nu^T S^-1 nu with S = H P H^T + R (Bar-Shalom, Li and Kirubarajan, "Estimation with
     Applications to Tracking and Navigation", sec. 5.4). Counts used and refused updates per
-    stream; the measurement classes announce their stream in ``pending``.
+    stream and records (t, stream, nis, dof, accepted) of each; the measurement classes
+    announce their stream and time in ``pending`` and ``pending_time``.
 
     Parameters
     ----------
@@ -141,6 +143,8 @@ class ChiSquareGate:
             raise ValueError(f"gate probability must be in (0, 1), not {probability!r}")
         self.probability = probability
         self.pending = "unknown"
+        self.pending_time = float("nan")
+        self.record: list[tuple[float, str, float, int, bool]] = []
         self.counts: dict[str, dict[str, int]] = {}
         self.nis: dict[str, list[float]] = {}
         self._threshold: dict[int, float] = {}
@@ -161,7 +165,9 @@ class ChiSquareGate:
         stream = self.pending
         counts = self.counts.setdefault(stream, {"used": 0, "gate": 0})
         self.nis.setdefault(stream, []).append(nis)
-        if nis > self.threshold(len(z)):
+        accepted = nis <= self.threshold(len(z))
+        self.record.append((self.pending_time, stream, nis, len(z), accepted))
+        if not accepted:
             counts["gate"] += 1
             return x, P, w
         counts["used"] += 1
@@ -201,6 +207,7 @@ class _Rows(Measurement):
         row = self._rows.get(float(time))
         if row is not None:
             self._gate.pending = self.stream
+            self._gate.pending_time = float(time)
         return row
 
 
@@ -392,7 +399,9 @@ def run_pyins(
         pymap3d.geodetic2ned), vn, ve, vd, roll, pitch, yaw [deg] and sigma_north,
         sigma_east, sigma_down [m], at every epoch where pyins reports its covariance
         (every ``time_step`` and every measurement). ``attrs["pyins"]`` holds the run time,
-        the used and gated rows per stream and each stream's mean NIS.
+        the used and gated rows per stream, each stream's mean NIS and ``innovations``, the
+        gate's record as a dict of arrays t, stream, nis, dof, accepted (the columns of
+        navfusion's innovations.csv that ``fix_outcomes`` reads).
     """
     started = time.perf_counter()
     s = mission.settings
@@ -472,11 +481,15 @@ def run_pyins(
             "mean_nis": float(np.mean(nis)) if nis else float("nan"),
         }
     out.attrs["pyins"] = {
-        "version": getattr(pyins, "__version__", "?"),
+        "version": importlib.metadata.version("python-ins"),
         "run_time_s": time.perf_counter() - started,
         "bias_correlation_time_s": bias_correlation_time,
         "gate_probability": gate_probability,
         "streams": streams,
+        "innovations": {
+            key: np.array([r[i] for r in gate.record])
+            for i, key in enumerate(["t", "stream", "nis", "dof", "accepted"])
+        },
     }
     return out
 
@@ -528,6 +541,49 @@ def accuracy(solution_df: pd.DataFrame, mission) -> dict:
     }
 
 
+def fix_outcomes(innovations, mission, stream: str = "usbl") -> dict:
+    """Gate decisions on a simulated mission's position fixes against its outlier labels.
+
+    Parameters
+    ----------
+    innovations : pandas.DataFrame or dict of arrays
+        t, stream, accepted per gated measurement (navfusion's ``Solution.innovations``, or
+        ``attrs["pyins"]["innovations"]`` of ``run_pyins``).
+    mission : navfusion.io.Mission
+        A simulated mission whose ``stream`` table has the simulator's ``outlier`` column
+        (1 for a multipath outlier; the estimators never read it).
+    stream : str
+        The fix stream.
+
+    Returns
+    -------
+    dict
+        ``fixes``, ``outliers``; ``good_refused`` and ``outliers_accepted`` (counts) and
+        their fractions ``good_refused_fraction`` (of the good fixes the filter saw) and
+        ``outliers_accepted_fraction`` (of the outliers it saw); NaN fractions when none.
+        A fix the filter never tested (outside its span) counts in neither.
+    """
+    fixes = mission.get(stream)
+    if fixes is None or "outlier" not in fixes:
+        raise MissionError(f"{stream}.csv", "fix_outcomes needs the simulator's outlier column")
+    rec = pd.DataFrame({k: np.asarray(innovations[k]) for k in ("t", "stream", "accepted")})
+    rec = rec[rec["stream"] == stream]
+    outlier = dict(zip(fixes["t"].to_numpy(float), fixes["outlier"].to_numpy() > 0, strict=True))
+    bad = np.array([outlier.get(float(t), False) for t in rec["t"]], dtype=bool)
+    accepted = rec["accepted"].to_numpy(bool)
+    n_good, n_bad = int((~bad).sum()), int(bad.sum())
+    good_refused = int((~bad & ~accepted).sum())
+    outliers_accepted = int((bad & accepted).sum())
+    return {
+        "fixes": len(rec),
+        "outliers": n_bad,
+        "good_refused": good_refused,
+        "outliers_accepted": outliers_accepted,
+        "good_refused_fraction": good_refused / n_good if n_good else float("nan"),
+        "outliers_accepted_fraction": outliers_accepted / n_bad if n_bad else float("nan"),
+    }
+
+
 def navfusion_filter(mission) -> str:
     """navfusion's catalogue filter for the mission's streams: ins-dvl-usbl with USBL fixes,
     else ins-dvl."""
@@ -548,8 +604,9 @@ def navfusion_solution(mission, filter: str | None = None) -> pd.DataFrame:
     Returns
     -------
     pandas.DataFrame
-        solution.csv's table; ``attrs["navfusion"]`` holds the filter name, run time and the
-        streams of metrics.json.
+        solution.csv's table; ``attrs["navfusion"]`` holds the filter name, run time, the
+        streams of metrics.json and the gate's record (``Solution.innovations`` as a
+        dict of arrays).
     """
     name = filter or navfusion_filter(mission)
     started = time.perf_counter()
@@ -559,6 +616,11 @@ def navfusion_solution(mission, filter: str | None = None) -> pd.DataFrame:
         "filter": name,
         "run_time_s": time.perf_counter() - started,
         "streams": sol.metrics.get("streams", {}),
+        "innovations": (
+            None
+            if sol.innovations is None
+            else {k: sol.innovations[k].to_numpy() for k in sol.innovations.columns}
+        ),
     }
     return df
 
@@ -575,10 +637,13 @@ ROWS = [
 ]
 
 
+AIDS = ("dvl", "depth", "usbl", "gnss")
+
+
 def _refused_line(streams: dict, peer: bool) -> str:
     parts = []
     for name, s in streams.items():
-        if name in ("imu", "adcp"):
+        if name not in AIDS:
             continue
         if peer:
             parts.append(f"{name} {s['used']} used / {s['gate']} gated (NIS {s['mean_nis']:.2f})")
@@ -627,6 +692,17 @@ def main(argv: list[str] | None = None) -> int:
         f"gate p {meta_p['gate_probability']:g}; {_refused_line(meta_p['streams'], True)}"
     )
     print(f"navfusion: {_refused_line(meta_n['streams'], False)}")
+    usbl = mission.get("usbl")
+    if usbl is not None and "outlier" in usbl and meta_n["innovations"] is not None:
+        for label, record in (
+            ("pyins", meta_p["innovations"]),
+            ("navfusion", meta_n["innovations"]),
+        ):
+            f = fix_outcomes(record, mission)
+            print(
+                f"{label} usbl: {f['good_refused']} of {f['fixes'] - f['outliers']} good fixes "
+                f"refused, {f['outliers_accepted']} of {f['outliers']} outliers accepted"
+            )
     return 0
 
 
