@@ -15,8 +15,16 @@ with the mission's [imu] bias figure as their steady-state sigma. Every aid pass
 chi-square gate on its normalised innovation squared. It then runs navfusion on the same
 mission (``ins-dvl-usbl`` when it has USBL fixes, else ``ins-dvl``) and prints the figures of
 ``accuracy`` for both: horizontal RMS and peak error, final drift in %DT, yaw RMS and the
-3-sigma coverage of the horizontal error. benchmarks/robustness.py imports ``run_pyins`` and
-``accuracy`` to put the peer beside navfusion on its grid.
+3-sigma coverage of the horizontal error, and, where usbl.csv carries the simulator's
+``outlier`` labels, how many good fixes each filter refused and how many outliers it accepted
+(``fix_outcomes``). A grid benchmark imports ``run_pyins``, ``accuracy`` and ``fix_outcomes``
+to put the peer beside navfusion on the same missions.
+
+The peer needs mission.toml [initial] (it has no alignment of its own). pyins steps through
+its filter in Python with pandas objects, about 50 ms of CPU per step here, so by default it
+propagates the covariance every second and uses at most one row of each aid a second (the
+DVL's and the depth sensor's rows then share epochs): a 40-minute mission at 200 Hz takes
+about 3 minutes of CPU. ``run_pyins(..., aid_interval=0, time_step=0.1)`` uses every row.
 
 pyins 1.0 has a body-velocity measurement without a lever arm and a 3-D position measurement
 with one sigma for all rows, no depth measurement and no gate; the measurement classes below
@@ -146,7 +154,6 @@ class ChiSquareGate:
         self.pending_time = float("nan")
         self.record: list[tuple[float, str, float, int, bool]] = []
         self.counts: dict[str, dict[str, int]] = {}
-        self.nis: dict[str, list[float]] = {}
         self._threshold: dict[int, float] = {}
 
     def threshold(self, dof: int) -> float:
@@ -164,7 +171,6 @@ class ChiSquareGate:
         nis = float(w @ w)
         stream = self.pending
         counts = self.counts.setdefault(stream, {"used": 0, "gate": 0})
-        self.nis.setdefault(stream, []).append(nis)
         accepted = nis <= self.threshold(len(z))
         self.record.append((self.pending_time, stream, nis, len(z), accepted))
         if not accepted:
@@ -399,9 +405,9 @@ def run_pyins(
         pymap3d.geodetic2ned), vn, ve, vd, roll, pitch, yaw [deg] and sigma_north,
         sigma_east, sigma_down [m], at every epoch where pyins reports its covariance
         (every ``time_step`` and every measurement). ``attrs["pyins"]`` holds the run time,
-        the used and gated rows per stream, each stream's mean NIS and ``innovations``, the
-        gate's record as a dict of arrays t, stream, nis, dof, accepted (the columns of
-        navfusion's innovations.csv that ``fix_outcomes`` reads).
+        the used and gated rows per stream, each stream's mean NIS over its accepted updates
+        and ``innovations``, the gate's record as a dict of arrays t, stream, nis, dof,
+        accepted (the columns of navfusion's innovations.csv that ``fix_outcomes`` reads).
     """
     started = time.perf_counter()
     s = mission.settings
@@ -474,11 +480,11 @@ def run_pyins(
     streams = {"imu": {"rows": len(increments), "missing_value": imu_missing}}
     for m in measurements:
         counts = gate.counts.get(m.stream, {"used": 0, "gate": 0})
-        nis = gate.nis.get(m.stream, [])
+        nis = [r[2] for r in gate.record if r[1] == m.stream and r[4]]
         streams[m.stream] = {
             **counts,
             "missing_value": missing.get(m.stream, 0),
-            "mean_nis": float(np.mean(nis)) if nis else float("nan"),
+            "mean_nis_accepted": float(np.mean(nis)) if nis else float("nan"),
         }
     out.attrs["pyins"] = {
         "version": importlib.metadata.version("python-ins"),
@@ -640,16 +646,25 @@ ROWS = [
 AIDS = ("dvl", "depth", "usbl", "gnss")
 
 
-def _refused_line(streams: dict, peer: bool) -> str:
+def _refused_line(streams: dict, innovations: dict | None, peer: bool) -> str:
     parts = []
     for name, s in streams.items():
         if name not in AIDS:
             continue
-        if peer:
-            parts.append(f"{name} {s['used']} used / {s['gate']} gated (NIS {s['mean_nis']:.2f})")
-        else:
-            gated = s.get("refused", {}).get("gate", 0)
-            parts.append(f"{name} {s.get('used', 0)} used / {gated} gated")
+        used, gated = (
+            (s["used"], s["gate"])
+            if peer
+            else (s.get("used", 0), s.get("refused", {}).get("gate", 0))
+        )
+        text = f"{name} {used} used / {gated} gated"
+        if innovations is not None:
+            mine = (np.asarray(innovations["stream"]) == name) & np.asarray(
+                innovations["accepted"], dtype=bool
+            )
+            if mine.any():
+                mean = float(np.mean(np.asarray(innovations["nis"], dtype=float)[mine]))
+                text += f" (mean NIS {mean:.2f})"
+        parts.append(text)
     return "; ".join(parts)
 
 
@@ -687,11 +702,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{label:22s}  {a:>{width}s}  {b:>{width}s}")
     run_p, run_n = f"{meta_p['run_time_s']:.1f}", f"{meta_n['run_time_s']:.1f}"
     print(f"{'run time [s]':22s}  {run_p:>{width}s}  {run_n:>{width}s}")
+    aids_p = _refused_line(meta_p["streams"], meta_p["innovations"], True)
     print(
         f"pyins: Gauss-Markov biases tau {meta_p['bias_correlation_time_s']:g} s, "
-        f"gate p {meta_p['gate_probability']:g}; {_refused_line(meta_p['streams'], True)}"
+        f"gate p {meta_p['gate_probability']:g}; {aids_p}"
     )
-    print(f"navfusion: {_refused_line(meta_n['streams'], False)}")
+    print(f"navfusion: {_refused_line(meta_n['streams'], meta_n['innovations'], False)}")
     usbl = mission.get("usbl")
     if usbl is not None and "outlier" in usbl and meta_n["innovations"] is not None:
         for label, record in (
