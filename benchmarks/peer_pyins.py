@@ -96,8 +96,9 @@ SOLUTION_COLUMNS = [
 class GaussMarkovSensor(EstimationModel):
     """pyins sensor-triad model whose biases are first-order Gauss-Markov processes.
 
-    db/dt = -b / tau + w, with E[w w^T] = 2 sigma^2 / tau (Maybeck vol. 1, sec. 4.11; Groves
-    2nd ed. eq. 14.85), so the bias keeps its steady-state sigma. In pyins's closed loop the
+    db/dt = -b / tau + w with white w of PSD 2 sigma^2 / tau (the first-order Gauss-Markov
+    process of Maybeck, "Stochastic Models, Estimation and Control", vol. 1), so the bias
+    keeps its steady-state sigma. In pyins's closed loop the
     estimated bias lives in the model (``bias``) and the error state is reset after every
     update; the estimate is propagated with the process's mean, b(t + dt) = exp(-dt/tau) b(t),
     each time pyins corrects a batch of increments.
@@ -135,8 +136,9 @@ class GaussMarkovSensor(EstimationModel):
 class ChiSquareGate:
     """Refuse an update whose normalised innovation squared exceeds chi2.ppf(p, dof).
 
-    NIS = nu^T S^-1 nu with S = H P H^T + R (Bar-Shalom, Li and Kirubarajan, "Estimation with
-    Applications to Tracking and Navigation", sec. 5.4). Counts used and refused updates per
+    NIS = nu^T S^-1 nu with S = H P H^T + R, chi-square with dof = len(nu) degrees of freedom
+    for a consistent filter (Bar-Shalom, Li and Kirubarajan, "Estimation with Applications to
+    Tracking and Navigation", filter consistency tests). Counts used and refused updates per
     stream and records (t, stream, nis, dof, accepted) of each; the measurement classes
     announce their stream and time in ``pending`` and ``pending_time``.
 
@@ -322,7 +324,7 @@ def _fix_table(df: pd.DataFrame, default_sigma: float) -> pd.DataFrame:
         {"lat": df["lat"], "lon": df["lon"], "sigma_h": sigma.fillna(default_sigma)}
     )
     table.index = df["t"].to_numpy(float)
-    return table.dropna()
+    return table
 
 
 def _thinned(table: pd.DataFrame, interval: float) -> pd.DataFrame:
@@ -335,39 +337,40 @@ def _thinned(table: pd.DataFrame, interval: float) -> pd.DataFrame:
 
 def _measurements(
     mission, gate: ChiSquareGate, aid_interval: float
-) -> tuple[list[Measurement], dict[str, int]]:
+) -> tuple[list[Measurement], dict[str, dict[str, int]]]:
     """The pyins measurements of every aid the mission has (thinned to ``aid_interval``),
-    and the rows each left out for a missing value (no bottom lock, an empty cell)."""
+    and per stream the rows left out for a missing value (no bottom lock, an empty cell) and
+    by the thinning."""
     s = mission.settings
     out: list[Measurement] = []
-    missing: dict[str, int] = {}
+    missing: dict[str, dict[str, int]] = {}
+
+    def kept(name: str, table: pd.DataFrame, rows: int) -> pd.DataFrame:
+        complete = table.dropna()
+        thinned = _thinned(complete, aid_interval)
+        missing[name] = {
+            "missing_value": rows - len(complete),
+            "thinned": len(complete) - len(thinned),
+        }
+        return thinned
+
     dvl = mission.get("dvl")
     if dvl is not None:
         table = dvl.set_index(dvl["t"].to_numpy(float))[["vx", "vy", "vz"]]
-        missing["dvl"] = int(table.isna().any(axis=1).sum())
-        out.append(
-            DvlBottomTrack(
-                _thinned(table.dropna(), aid_interval), gate, s.dvl.sigma, s.dvl.lever_arm
-            )
-        )
+        table = kept("dvl", table, len(dvl))
+        out.append(DvlBottomTrack(table, gate, s.dvl.sigma, s.dvl.lever_arm))
     depth = mission.get("depth")
     if depth is not None:
-        table = depth.set_index(depth["t"].to_numpy(float))[["depth"]]
-        missing["depth"] = int(table.isna().any(axis=1).sum())
-        out.append(
-            Depth(_thinned(table.dropna(), aid_interval), gate, s.depth.sigma, s.datum.height)
-        )
+        table = kept("depth", depth.set_index(depth["t"].to_numpy(float))[["depth"]], len(depth))
+        out.append(Depth(table, gate, s.depth.sigma, s.datum.height))
     usbl = mission.get("usbl")
     if usbl is not None:
-        table = _fix_table(usbl, s.usbl.sigma_h)
-        missing["usbl"] = len(usbl) - len(table)
-        out.append(UsblFix(_thinned(table, aid_interval), gate))
+        out.append(UsblFix(kept("usbl", _fix_table(usbl, s.usbl.sigma_h), len(usbl)), gate))
     gnss = mission.get("gnss")
     if gnss is not None:
         stated = s.gnss.sigma_h
         table = _fix_table(gnss, stated if stated is not None else load_sensor("gnss").sigma_h_m)
-        missing["gnss"] = len(gnss) - len(table)
-        out.append(GnssFix(_thinned(table, aid_interval), gate))
+        out.append(GnssFix(kept("gnss", table, len(gnss)), gate))
     return out, missing
 
 
@@ -405,9 +408,10 @@ def run_pyins(
         pymap3d.geodetic2ned), vn, ve, vd, roll, pitch, yaw [deg] and sigma_north,
         sigma_east, sigma_down [m], at every epoch where pyins reports its covariance
         (every ``time_step`` and every measurement). ``attrs["pyins"]`` holds the run time,
-        the used and gated rows per stream, each stream's mean NIS over its accepted updates
-        and ``innovations``, the gate's record as a dict of arrays t, stream, nis, dof,
-        accepted (the columns of navfusion's innovations.csv that ``fix_outcomes`` reads).
+        the used, gated, missing-value and thinned rows per stream, each stream's mean NIS
+        over its accepted updates and ``innovations``, the gate's record as a dict of arrays
+        t, stream, nis, dof, accepted (the columns of navfusion's innovations.csv that
+        ``fix_outcomes`` reads).
     """
     started = time.perf_counter()
     s = mission.settings
@@ -483,7 +487,7 @@ def run_pyins(
         nis = [r[2] for r in gate.record if r[1] == m.stream and r[4]]
         streams[m.stream] = {
             **counts,
-            "missing_value": missing.get(m.stream, 0),
+            **missing[m.stream],
             "mean_nis_accepted": float(np.mean(nis)) if nis else float("nan"),
         }
     out.attrs["pyins"] = {
