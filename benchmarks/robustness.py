@@ -29,8 +29,10 @@ The issue's targets are printed at the end with what the run measured.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -39,6 +41,8 @@ from scipy.stats import chi2
 from navfusion import metrics
 from navfusion.io.mission import Mission
 from navfusion.pipeline import process
+
+sys.path.insert(0, str(Path(__file__).parent))  # benchmarks/peer_pyins.py
 from navfusion.rotation import euler_to_dcm
 from navfusion.sim.scenario import load_scenario, simulate
 
@@ -210,12 +214,20 @@ def run_navfusion(mission: Mission, filter_name: str, outlier_t) -> dict:
 
 
 def run_peer(mission: Mission, outlier_t) -> dict | None:
+    """The same figures for pyins (benchmarks/peer_pyins.py), None where it is not
+    installed (``pip install -e '.[bench]'``)."""
     try:
-        from peer_pyins import run_pyins, usbl_acceptance
+        from peer_pyins import run_pyins
     except ImportError:
         return None
     sol = run_pyins(mission)
-    accepted = usbl_acceptance(sol, mission) if "usbl" in mission else None
+    accepted = None
+    if "usbl" in mission:
+        record = sol.attrs["pyins"]["innovations"]
+        rec = pd.DataFrame({k: np.asarray(record[k]) for k in ("t", "stream", "accepted")})
+        rec = rec[rec["stream"] == "usbl"]
+        t_all = mission.get("usbl")["t"].to_numpy()
+        accepted = (t_all, np.isin(t_all, rec["t"].to_numpy()[rec["accepted"].to_numpy(bool)]))
     return score(mission, sol, accepted, outlier_t)
 
 
