@@ -33,10 +33,11 @@ BAND_FLOOR = (0.25, 2.0)  # the band is at least [0.25 dof, 2 dof]
 NOT_A_LOSS = ("not_fused", "not_selected", "duplicate")
 # stream -> (mission.toml key, unit) of the sigma mission.toml states for it
 STATED = {"dvl": ("[dvl] sigma", "m/s"), "depth": ("[depth] sigma", "m"),
-          "usbl": ("[usbl] sigma_h", "m")}  # fmt: skip
+          "usbl": ("[usbl] sigma_h", "m"), "gnss": ("[gnss] sigma_h", "m"),
+          "attitude": ("[heading] sigma", "deg"), "adcp": ("[adcp] sigma", "m/s")}  # fmt: skip
 NOISE_RAISED = 1.5  # an online noise factor from which the stated figure is called wrong
 SMOOTHED_OUTSIDE = 0.01  # forward-smoothed disagreement at more epochs is inconsistent
-UNITS = {"dvl": "m/s", "depth": "m", "usbl": "m", "gnss": "m", "adcp": "m/s",
+UNITS = {"dvl": "m/s", "depth": "m", "usbl": "m", "gnss": "m", "adcp": "m/s", "attitude": "deg",
          "model_velocity": "m/s", "wvam": "m/s", "observer": "m/s"}  # fmt: skip
 
 
@@ -96,21 +97,31 @@ def stream_sigmas(mission, config=None) -> dict[str, dict]:
                 return float(np.median(sigma))
         return default
 
-    put("dvl", s.dvl.sigma, s.dvl.sigma)
-    bias = getattr(getattr(config, "states", None), "depth_bias", None)
-    put("depth", bias.noise if bias is not None else s.depth.sigma, s.depth.sigma)
-    put("usbl", per_fix("usbl", s.usbl.sigma_h), s.usbl.sigma_h)
-    try:
+    aiding = getattr(config, "aiding", None)
+
+    def scale(name):  # a tuned filter's sigma_scale on the mission's figure
+        c = getattr(aiding, name, None)
+        return getattr(c, "sigma_scale", 1.0) if c is not None else 1.0
+
+    # the same rules as the aids' builders (navfusion.aiding): the mission's figures win
+    put("dvl", s.dvl.sigma * scale("dvl"), s.dvl.sigma)
+    put("depth", s.depth.sigma * scale("depth"), s.depth.sigma)
+    put("usbl", per_fix("usbl", s.usbl.sigma_h) * scale("usbl"), s.usbl.sigma_h)
+    gnss = s.gnss.sigma_h
+    if gnss is None:
         from navfusion.sensor_specs import load_sensor
 
-        put("gnss", per_fix("gnss", load_sensor("gnss").sigma_h_m))
-    except Exception:  # noqa: BLE001 - the catalogue entry is optional for a verdict
-        pass
-    aiding = getattr(config, "aiding", None)
-    for name in ("adcp", "model_velocity", "wvam", "observer"):
+        gnss = load_sensor("gnss").sigma_h_m
+    put("gnss", per_fix("gnss", gnss) * scale("gnss"), s.gnss.sigma_h)
+    put("attitude", s.heading.sigma * scale("attitude"), s.heading.sigma)
+    adcp = getattr(aiding, "adcp", None)
+    if adcp is not None:
+        stated = s.adcp.sigma
+        put("adcp", (stated if stated is not None else adcp.sigma) * adcp.sigma_scale, stated)
+    for name in ("model_velocity", "wvam", "observer"):
         c = getattr(aiding, name, None)
         if c is not None:
-            put(name, c.sigma)
+            put(name, c.sigma * c.sigma_scale)
     present = set(mission.streams) | set(getattr(aiding, "enabled", ()))
     return {name: entry for name, entry in out.items() if name in present}
 
