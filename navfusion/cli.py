@@ -202,17 +202,20 @@ def process(
         for line in loaded.intake.lines():
             console.print(line, soft_wrap=True)
         _print_span_warnings(loaded.streams)
-        tuned_path, tuned_name = None, f"{Path(filter).stem}-tuned.toml"
+        tuned_path = None
         if tune:  # the tuned filter, kept in the output folder, is the one processed
-            tuned_path = _tune_and_print(loaded, filter, out.parent / f".{out.name}-{tuned_name}")
-            filter = str(tuned_path)
+            scratch = out.parent / f".{out.name}.tuning"  # beside, until the run is in place
+            scratch.mkdir(exist_ok=True)
+            tuned_path = scratch / f"{Path(filter).stem}-tuned.toml"
+            filter = str(_tune_and_print(loaded, filter, tuned_path))
         solution = run_process(
             loaded, filter=filter, smooth=smooth, rate_hz=rate, progress=True, debug=debug,
             threads=threads,
         )  # fmt: skip
         solution.write(out, format=format)
         if tuned_path is not None:  # kept beside the run it made
-            tuned_path.replace(out / tuned_name)
+            tuned_path.replace(out / tuned_path.name)
+            tuned_path.parent.rmdir()
     m = solution.metrics
     console.print(
         f"{filter}{' (smoothed)' if smooth else ''}: {len(solution.solution)} epochs "
@@ -456,11 +459,11 @@ def import_pd0(
     ] = None,
     facing: Annotated[str, typer.Option(help="auto (from the data), down or up.")] = "auto",
     sound_speed: Annotated[
-        str, typer.Option(help="auto, file, or the speed of sound in m/s to rescale to.")
+        str, typer.Option(help="auto, file, or the speed of sound [m/s] to rescale to.")
     ] = "auto",
     time_offset: TimeOffsetOption = None,
     heading_offset: Annotated[
-        float, typer.Option(help="Added to the instrument's compass heading, deg.")
+        float, typer.Option(help="Added to the instrument's compass heading [deg].")
     ] = 0.0,
 ) -> None:
     """DVL bottom track, ADCP profiles, attitude, depth and in-file GNSS/navigation from a

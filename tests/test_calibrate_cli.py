@@ -58,12 +58,17 @@ def test_process_time_offset_moves_a_stream(tmp_path):
     base = ["process", str(mission), "--filter", "dvl-ahrs", "--out"]
     bad = runner.invoke(app, [*base, str(tmp_path / "x"), "--time-offset", "imu=1"])
     assert bad.exit_code == 2 and "no stream imu" in bad.output
+    # an hour off: no fix inside the DVL's span, a stream on another clock (exit 2)
+    off = runner.invoke(app, [*base, str(tmp_path / "off"), "--time-offset", "gnss=3600"])
+    assert off.exit_code == 2 and "gnss" in off.output and "another clock" in off.output
+    # ten seconds: the fixes move with it, those past the DVL's end fall outside the span
     out = tmp_path / "shifted"
-    result = runner.invoke(app, [*base, str(out), "--time-offset", "gnss=3600"])
+    result = runner.invoke(app, [*base, str(out), "--time-offset", "gnss=10"])
     assert result.exit_code == 0, result.output
-    assert "warning: gnss: 0 of 922 rows inside the dvl span" in result.output
     metrics = json.loads((out / "metrics.json").read_text())
-    # the fixes moved an hour past the DVL's span: the filter fuses none of them
     assert metrics["mission"] == str(mission.resolve())
+    plain = runner.invoke(app, [*base, str(tmp_path / "plain")])
+    before = json.loads((tmp_path / "plain" / "metrics.json").read_text())["streams"]["gnss"]
     gnss = metrics["streams"]["gnss"]
-    assert gnss["used"] == 0 and gnss["outside_span"] == gnss["rows"] == 922
+    assert gnss["rows"] == before["rows"] == 922 and plain.exit_code == 0
+    assert gnss["outside_span"] > before["outside_span"]

@@ -154,8 +154,12 @@ def test_process_prints_recoveries_and_verdicts_and_strict_exits_3(mission_dir, 
     assert "dvl: innovations" in result.output and "overconfident" in result.output
     metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
     assert metrics["streams"]["usbl"]["refused"]["duplicate"] == 5
-    dvl = {v["problem"] for v in metrics["verdicts"] if v["stream"] == "dvl"}
-    assert dvl == {"lost_rows", "nis_high"}  # gated, and overconfident where accepted
+    dvl = {v["problem"]: v for v in metrics["verdicts"] if v["stream"] == "dvl"}
+    # gated and overconfident where accepted; the online scales raised the DVL's sigma
+    # or the IMU's noise (which of them the innovations' memory blames) and said so
+    assert {"lost_rows", "nis_high"} <= set(dvl)
+    raised = [v for v in metrics["verdicts"] if v["problem"] == "noise_raised"]
+    assert {v["stream"] for v in raised} & {"dvl", "imu"}
     assert metrics["sigmas"]["dvl"] == {"used": 0.0003, "unit": "m/s", "stated": 0.0003,
                                         "key": "[dvl] sigma"}  # fmt: skip
     strict = invoke("process", copy, "--out", tmp_path / "o", "--filter", FILTER, "--strict")

@@ -327,11 +327,13 @@ def test_initialization_from_streams_and_current_states(tmp_path):
     assert init["source"] == "streams" and init["position"] == "usbl"
     assert init["heading"] == "attitude" and init["velocity"] == "dvl"
     assert init["t"] == pytest.approx(5.0)
+    # the heading aid fuses the attitude stream from the initial epoch on
+    before = int((attitude["t"] < init["t"]).sum())
     assert sol.metrics["streams"]["attitude"] == {
         "rows": len(attitude),
-        "used": 0,
-        "refused": {"not_fused": len(attitude)},
-        "outside_span": 0,
+        "used": len(attitude) - before,
+        "refused": {},
+        "outside_span": before,
     }
     assert np.allclose(np.diff(sol.solution["t"]), 0.5)
     assert {"current_n", "sigma_current_d"} <= set(sol.solution.columns)

@@ -3,6 +3,7 @@ runs (issue 24)."""
 
 from __future__ import annotations
 
+import html
 import json
 
 import pytest
@@ -31,8 +32,8 @@ def test_the_report_prints_the_verdicts_process_printed(processed):
     assert any(t.startswith("dvl: innovations") for t in texts)
     page = build_report(out).read_text()
     assert "<h2>Verdicts</h2>" in page or "Verdicts" in page
-    for text in texts:
-        assert text.split(" (")[0] in page  # the line up to its figures
+    for text in texts:  # the line up to its figures, as HTML writes it
+        assert html.escape(text.split(" (")[0]) in page
     assert solution.metrics["run_id"] in page
 
 

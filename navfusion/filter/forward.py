@@ -333,6 +333,7 @@ class ForwardPass:
         run_t = np.zeros((A, RUN_MAX))
         run_dx, run_count, cum_dx = np.zeros((A, RUN_MAX, n)), np.zeros(A, np.int64), np.zeros(n)
         noise_scale, scale_count = np.ones(A), np.zeros(A, np.int64)
+        last_w, memory = np.zeros((A, RUN_DOF)), np.zeros(A)
         scale_step = np.array([g.adapt_step for g in gates], float)
         self.noise_scale = np.full(M, np.nan)
         g_epoch, g_first, g_end = s.group_arrays()
@@ -353,7 +354,7 @@ class ForwardPass:
                 self.corrections, self.updated, s.aid, s.row,
                 s.t, dof, threshold, *pack, reacquire_after, agree_needed, outage, gate_state,
                 run_nu, run_t, run_R, run_dx, run_count, cum_dx, noise_scale, scale_step,
-                scale_count, indices,
+                scale_count, last_w, memory, indices,
                 *grid_args, self.monitor.debug, self.code, self.nis, self.noise_scale, reacquired,
             )  # fmt: skip
             if fail_j != -1:

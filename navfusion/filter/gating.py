@@ -142,6 +142,36 @@ def noise_scale_step(scale: float, nis: float, dof: int, step: float, share: flo
     return min(max(scale, 1.0), NOISE_SCALE_MAX)
 
 
+MEMORY_GAIN = 0.05  # of the innovation memory's running mean (about 20 samples)
+
+
+@njit(cache=True)
+def innovation_memory(nu: np.ndarray, S: np.ndarray, last_w: np.ndarray, memory: np.ndarray,
+                      a: int) -> float:  # fmt: skip
+    """Stream a's running mean of the cosine between consecutive whitened innovations.
+
+    A consistent filter's innovations are white (Mehra 1970's whiteness test): the
+    cosine between w_k = nu_k / sqrt(diag S) and w_(k-1) averages 0. An error the filter
+    does not model in its own states (an IMU worse than stated, a tilt drifting from a
+    gyro bias it believes tiny) repeats from sample to sample and drives the mean towards
+    1: such an excess belongs to the INS's noise, not to the sensor's (``noise_scale_step``
+    then moves the IMU's scale instead). ``last_w`` (aids, RUN_DOF) and ``memory`` (aids,)
+    are updated; returns the mean.
+    """
+    d = nu.shape[0]
+    dot, n_now, n_last = 0.0, 0.0, 0.0
+    for i in range(d):
+        w = nu[i] / np.sqrt(S[i, i])
+        dot += w * last_w[a, i]
+        n_now += w * w
+        n_last += last_w[a, i] * last_w[a, i]
+        last_w[a, i] = w
+    if n_now > 0.0 and n_last > 0.0:
+        cosine = dot / np.sqrt(n_now * n_last)
+        memory[a] += MEMORY_GAIN * (cosine - memory[a])
+    return memory[a]
+
+
 def agreement_needed(reacquire_after: int) -> int:
     """Earlier members of a run that must agree with its candidate: half of the
     ``reacquire_after - 1`` before it, rounded up (a majority of the run with the candidate

@@ -32,6 +32,7 @@ from navfusion.filter.gating import (
     gate_verdict,
     inflate_along,
     inflate_variances,
+    innovation_memory,
     noise_scale_step,
     run_agreement,
 )
@@ -54,8 +55,8 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
          variances, nominal_store, store, corrections, updated,
          q_aid, q_row, q_t, q_dof, threshold, kinds, items, item_start, spans, span_start, params,
          reacq, reacquire_after, agree_needed, outage, gate_state, run_nu, run_t, run_R, run_dx,
-         run_count, cum_dx, noise_scale, scale_step, scale_count, layout_idx, top, thickness,
-         debug, code, nis_out, scale_out, reacquired):  # fmt: skip
+         run_count, cum_dx, noise_scale, scale_step, scale_count, last_w, memory, layout_idx,
+         top, thickness, debug, code, nis_out, scale_out, reacquired):  # fmt: skip
     """Groups g0..g1-1 from epoch e_prev; no IMU-gap restart may lie inside (the caller
     cuts chunks there). Returns (g, e_prev, fail_j, problem, state, epoch): g the first
     group not done, fail_j -1 when all went well, else the failing measurement (or
@@ -67,7 +68,8 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
     correction fed back so far (gating.run_agreement).
     ``noise_scale`` holds each stream's online measurement-noise scale, moved after every
     gated sample by ``scale_step`` (0: fixed; gating.noise_scale_step), more for its first
-    ``scale_count`` samples; ``scale_out`` gets
+    ``scale_count`` samples, on the sensor's share of S less the stream's innovation memory
+    (``last_w``, ``memory``: gating.innovation_memory); ``scale_out`` gets
     the scale each measurement was judged with. ``imu_scale[0]`` is the online IMU-noise
     scale (moved by ``imu_step`` on the INS's share of each innovation): ``q`` is
     ``q_base`` with its IMU entries (IMU_NOISE) times it, and ``q_scale_e[e]`` records
@@ -96,6 +98,7 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
             if c:
                 code[j] = c
                 continue
+            d = nu_c.shape[0]
             scale = noise_scale[a]
             if scale != 1.0:
                 R_c = R_c * scale
@@ -105,6 +108,10 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
             nis_out[j] = nis
             scale_out[j] = scale
             share = np.trace(R_c) / np.trace(S)
+            if d <= RUN_DOF and residual == 0.0:
+                # white innovations are the sensor's noise; innovations that repeat from
+                # one sample to the next are the INS's error, which the IMU's scale owns
+                share *= 1.0 - max(innovation_memory(nu_c, S, last_w, memory, a), 0.0)
             if scale_step[a] > 0.0:
                 # Robbins-Monro's decreasing gain for a stream's first samples (it starts
                 # where the mission says, and may be far off), then the constant one
@@ -123,7 +130,6 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
             last_accepted = gate_state[a, LAST_ACCEPTED]
             verdict = gate_verdict(nis, threshold[j], q_t[j], others, gate_state[a],
                                    reacquire_after[a], outage[a])  # fmt: skip
-            d = nu_c.shape[0]
             by_agreement = d <= RUN_DOF and residual == 0.0 and reacq[a, 1] > reacq[a, 0]
             consensus = np.empty(d)
             if verdict == 2 and by_agreement:

@@ -471,7 +471,9 @@ def prepare_mission(mission: Mission) -> Mission:
                            f"(navfusion.io.settings.validate_settings), not "
                            f"{type(mission.settings).__name__}")  # fmt: skip
     try:
-        dumped = mission.settings.model_dump()
+        # what was given, not the defaults: which keys a user set is itself information
+        # (a [vehicle] geometry given or not decides the model prior)
+        dumped = mission.settings.model_dump(exclude_unset=True)
     except Exception as exc:  # noqa: BLE001 - a settings object edited into nonsense
         raise MissionError(where / SETTINGS_FILE, f"invalid settings: {exc}") from None
     settings = validate_settings(dumped, where / SETTINGS_FILE)
