@@ -75,4 +75,4 @@ def test_dom_holds_every_figure_inline(report, tmp_path):
     sources = re.findall(r'<img[^>]+src="([^"]*)"', dom)
     assert len(sources) == len(list(report.parent.glob("report-*.png"))) == 5
     assert all(s.startswith("data:image/png;base64,") for s in sources)
-    assert len(re.findall(r"<h2>", dom)) == 8
+    assert len(re.findall(r"<h2>", dom)) == 9  # with the Verdicts section

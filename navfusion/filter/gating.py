@@ -134,6 +134,8 @@ def noise_scale_step(scale: float, nis: float, dof: int, step: float, share: flo
     stated, never that it is better) nor rises above NOISE_SCALE_MAX. Streams of more
     than 3 dof use the Wilson-Hilferty median dof (1 - 2/(9 dof))^3.
     """
+    if np.isnan(nis) or not np.isfinite(share):  # an absurd sample says nothing of scale
+        return scale
     if dof <= 3:
         median = _CHI2_MEDIAN[dof - 1]
     else:
@@ -168,7 +170,8 @@ def innovation_memory(nu: np.ndarray, S: np.ndarray, last_w: np.ndarray, memory:
         last_w[a, i] = w
     if n_now > 0.0 and n_last > 0.0:
         cosine = dot / np.sqrt(n_now * n_last)
-        memory[a] += MEMORY_GAIN * (cosine - memory[a])
+        if np.isfinite(cosine):  # an absurd sample (1e200 m) is no evidence either way
+            memory[a] += MEMORY_GAIN * (cosine - memory[a])
     return memory[a]
 
 
