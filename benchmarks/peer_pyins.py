@@ -54,6 +54,7 @@ import navfusion
 from navfusion.errors import MissionError
 from navfusion.io import load_mission
 from navfusion.metrics import drift, horizontal_error, interpolate_to, mission_datum, truth_ned
+from navfusion.rotation import wrap_degrees
 from navfusion.sensor_specs import load_sensor
 
 try:
@@ -459,7 +460,7 @@ def run_pyins(
     north, east, down = pymap3d.geodetic2ned(
         traj["lat"].to_numpy(), traj["lon"].to_numpy(), traj["alt"].to_numpy(), lat0, lon0, h0
     )
-    yaw = (traj["heading"].to_numpy() + 180.0) % 360.0 - 180.0
+    yaw = wrap_degrees(traj["heading"].to_numpy())
     out = pd.DataFrame(
         {
             "t": traj.index.to_numpy(float),
@@ -537,7 +538,7 @@ def accuracy(solution_df: pd.DataFrame, mission) -> dict:
     t = solution_df["t"].to_numpy(float)
     unwrapped = truth.assign(yaw=np.rad2deg(np.unwrap(np.deg2rad(truth["yaw"].to_numpy()))))
     yaw_true = interpolate_to(t, unwrapped, ["yaw"])[:, 0]
-    yaw_err = (solution_df["yaw"].to_numpy(float) - yaw_true + 180.0) % 360.0 - 180.0
+    yaw_err = wrap_degrees(solution_df["yaw"].to_numpy(float) - yaw_true)
     inside = (
         np.abs(err["err_north"].to_numpy()) <= 3.0 * solution_df["sigma_north"].to_numpy()
     ) & (np.abs(err["err_east"].to_numpy()) <= 3.0 * solution_df["sigma_east"].to_numpy())

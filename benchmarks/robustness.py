@@ -43,7 +43,7 @@ from navfusion.io.mission import Mission
 from navfusion.pipeline import process
 
 sys.path.insert(0, str(Path(__file__).parent))  # benchmarks/peer_pyins.py
-from navfusion.rotation import euler_to_dcm
+from navfusion.rotation import euler_to_dcm, wrap_degrees
 from navfusion.sim.scenario import load_scenario, simulate
 
 BASE_SCENARIO = "usbl-survey"
@@ -162,7 +162,7 @@ def perturb(mission: Mission, point: Point, rng: np.random.Generator):
         streams["usbl"]["sigma_h"] = streams["usbl"]["sigma_h"] / point.noise_k
     if s.initial is not None:
         update["initial"] = s.initial.model_copy(
-            update={"yaw": ((s.initial.yaw + point.heading_deg + 180.0) % 360.0) - 180.0}
+            update={"yaw": float(wrap_degrees(s.initial.yaw + point.heading_deg))}
         )
     return Mission(s.model_copy(update=update), streams, None), np.array(outlier_t)
 

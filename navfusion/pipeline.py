@@ -31,6 +31,7 @@ from navfusion.filter.states import grid_args, vehicle_current
 from navfusion.io import Mission, load_mission
 from navfusion.io.mission import prepare_mission
 from navfusion.metrics import accuracy_report, currents_report
+from navfusion.rotation import wrap_degrees
 from navfusion.solution import Solution, finish_solution, solution_frame
 
 FORMAT_VERSION = 1
@@ -426,8 +427,8 @@ def _coarse_heading(mission: Mission, config: FilterConfig) -> tuple[Mission, di
     def with_heading(m: Mission, yaw: float) -> Mission:
         sigma = list(initial.sigma_attitude)
         sigma[2] = max(sigma[2], HEADING_SIGMA_DEG)
-        yaw = (yaw + 180.0) % 360.0 - 180.0
-        start = initial.model_copy(update={"yaw": yaw, "sigma_attitude": tuple(sigma)})
+        update = {"yaw": float(wrap_degrees(yaw)), "sigma_attitude": tuple(sigma)}
+        start = initial.model_copy(update=update)
         settings = m.settings.model_copy(update={"initial": start})
         return Mission(settings, m.streams, m.path)
 
@@ -435,7 +436,7 @@ def _coarse_heading(mission: Mission, config: FilterConfig) -> tuple[Mission, di
     for offset in np.arange(0.0, 360.0, HEADING_STEP_DEG):
         yaw = initial.yaw + float(offset)
         trial = _process(with_heading(window, yaw), config, False, None, False, False, None)
-        scores[round((yaw + 180.0) % 360.0 - 180.0, 3)] = _heading_score(trial)
+        scores[round(float(wrap_degrees(yaw)), 3)] = _heading_score(trial)
     best = min(scores, key=lambda yaw: scores[yaw])
     report = {
         "heading_search": {

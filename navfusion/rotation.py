@@ -183,3 +183,8 @@ def euler_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
     """(roll, pitch, yaw) [rad] of q_nb."""
     return dcm_to_euler(quat_to_dcm(q))
+
+
+def wrap_degrees(angle):
+    """An angle [deg] (or an array of them) in the contract's [-180, 180)."""
+    return (np.asarray(angle, dtype=float) + 180.0) % 360.0 - 180.0

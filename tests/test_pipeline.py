@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pymap3d
 import pytest
+from robust_mission import small_mission
 
 from navfusion.earth import gravity_n, omega_en_n, omega_ie_n
 from navfusion.filter.config import load_filter, parse_filter
@@ -381,25 +382,8 @@ def test_sigmas_of_every_state_accompany_the_solution(turning_mission):
     ).all().all()
 
 
-def _short_simulated_mission(seed=2):
-    from navfusion.sim.scenario import load_scenario, simulate
-
-    spec, _ = load_scenario("usbl-survey")
-    leg = {"altitude": 20.0, "rpm": 700, "duration": 100}
-    spec = spec.model_copy(
-        update={
-            "plan": [{"heading_deg": 0.0, **leg}, {"heading_deg": 90.0, **leg}],
-            "rates": spec.rates.model_copy(update={"imu": 100.0}),
-            "vehicle": spec.vehicle.model_copy(
-                update={"initial_depth": 100.0, "initial_speed": 1.5}
-            ),
-        }
-    )
-    return simulate(spec, seed=seed)
-
-
 def test_simulated_mission_round_trip_and_consistency(tmp_path):
-    mission = _short_simulated_mission()
+    mission = small_mission()  # tests/robust_mission.py, simulated once per session
     save_mission(mission, tmp_path / "sim")
     sol = process(tmp_path / "sim", filter="ins-dvl-usbl", smooth=True)
     sol.write(tmp_path / "out", format="parquet")

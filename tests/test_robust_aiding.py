@@ -5,6 +5,9 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
+# the REMUS-100-class bottom-locked survey the geometry tests fly
+from test_model_geometry_mission import SCENARIO as MODEL_SCENARIO
+
 from navfusion.filter.gating import (
     NOISE_SCALE_MAX,
     agreement_needed,
@@ -202,43 +205,6 @@ def test_fixes_that_jump_back_are_flagged_by_the_forward_smoothed_check(locked_m
     assert check["outside_fraction"] > 0.1 and check["max_disagreement_m"] > 20.0
     windows = sol.metrics["consistency"]["nis_windows"]
     assert set(windows) >= {"dvl", "depth"} and windows["depth"]["above_band"] == 0
-
-
-MODEL_SCENARIO = """
-name = "model-integrity"
-description = "a REMUS-100-class vehicle bottom-locked, to judge a vehicle model against"
-seed = 9
-[datum]
-lat = 41.5
-lon = -70.6
-[vehicle]
-name = "remus100"
-initial_depth = 30.0
-initial_speed = 1.5
-[sensors]
-imu = "imu-navigation"
-dvl = "dvl-1200khz"
-adcp = "dvl-1200khz"
-depth = "depth"
-gnss = ""
-[rates]
-dvl = 5.0
-adcp = 1.0
-depth = 2.0
-[current]
-speed = 0.2
-direction_deg = 60.0
-[seabed]
-depth = 40.0
-[[plan]]
-heading_deg = 0.0
-altitude = 10.0
-rpm = 1500
-duration = 60
-[[plan]]
-lawnmower = { origin = [100.0, 0.0], heading_deg = 90.0, lines = 2, spacing = 30.0, \
-length = 120.0, altitude = 10.0, rpm = 1500 }
-"""
 
 
 def test_another_vehicles_model_is_refused_and_the_run_done_without_it(tmp_path):

@@ -99,6 +99,7 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
                 code[j] = c
                 continue
             d = nu_c.shape[0]
+            small = d <= RUN_DOF and residual == 0.0  # kept whole for memory and agreement
             scale = noise_scale[a]
             if scale != 1.0:
                 R_c = R_c * scale
@@ -108,7 +109,7 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
             nis_out[j] = nis
             scale_out[j] = scale
             share = np.trace(R_c) / np.trace(S)
-            if d <= RUN_DOF and residual == 0.0:
+            if small:
                 # white innovations are the sensor's noise; innovations that repeat from
                 # one sample to the next are the INS's error, which the IMU's scale owns
                 share *= 1.0 - max(innovation_memory(nu_c, S, last_w, memory, a), 0.0)
@@ -130,7 +131,7 @@ def fuse(g0, g1, e_prev, g_epoch, g_first, g_end,
             last_accepted = gate_state[a, LAST_ACCEPTED]
             verdict = gate_verdict(nis, threshold[j], q_t[j], others, gate_state[a],
                                    reacquire_after[a], outage[a])  # fmt: skip
-            by_agreement = d <= RUN_DOF and residual == 0.0 and reacq[a, 1] > reacq[a, 0]
+            by_agreement = small and reacq[a, 1] > reacq[a, 0]
             consensus = np.empty(d)
             if verdict == 2 and by_agreement:
                 members = min(run_count[a], RUN_MAX)

@@ -30,6 +30,7 @@ import pandas as pd
 
 from navfusion.errors import MissionError
 from navfusion.io.intake import Intake
+from navfusion.rotation import wrap_degrees
 
 G0 = 9.80665  # m/s^2
 DEG = np.pi / 180.0
@@ -283,7 +284,7 @@ def _distance(lat, lon, lat0: float, lon0: float) -> np.ndarray:
     lat = np.asarray(lat, float)
     lon = np.asarray(lon, float)
     with np.errstate(invalid="ignore", over="ignore"):
-        dlon = (lon - lon0 + 180.0) % 360.0 - 180.0
+        dlon = wrap_degrees(lon - lon0)
         north = np.radians(lat - lat0) * EARTH_RADIUS
         east = np.radians(dlon) * EARTH_RADIUS * np.cos(np.radians(lat0))
         d = np.hypot(north, east)

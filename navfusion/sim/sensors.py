@@ -17,7 +17,7 @@ import pymap3d
 from numba import njit
 
 from navfusion.earth import omega_en_n, radii_of_curvature
-from navfusion.rotation import quat_to_dcm, quat_to_euler
+from navfusion.rotation import quat_to_dcm, quat_to_euler, wrap_degrees
 from navfusion.sensor_specs import G0, DepthSpec, DvlSpec, GnssSpec, ImuSpec, UsblSpec
 from navfusion.sim.truth import Trajectory
 
@@ -347,7 +347,7 @@ def compass_samples(
     roll, pitch, yaw = np.degrees(_euler(traj.q_nb[idx])).T
     noise = rng.normal(0.0, 1.0, (len(t), 3)) * [spec.tilt_noise_deg, spec.tilt_noise_deg,
                                                  spec.heading_noise_deg]  # fmt: skip
-    yaw = (yaw + bias + noise[:, 2] + 180.0) % 360.0 - 180.0
+    yaw = wrap_degrees(yaw + bias + noise[:, 2])
     return pd.DataFrame({"t": t, "roll": roll + noise[:, 0], "pitch": pitch + noise[:, 1],
                          "yaw": yaw})  # fmt: skip
 
