@@ -27,31 +27,18 @@ from pathlib import Path
 
 import numpy as np
 
-from navfusion.calibration import calibrate_dvl, dead_reckon, estimate_clock_offset, local_ne
+from navfusion.calibration import (
+    aligned_tracks,
+    calibrate_dvl,
+    dead_reckon,
+    estimate_clock_offset,
+)
 from navfusion.importers import import_pd0
 from navfusion.io.pd0 import gnss_fixes, read_pd0
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 GPS_FILES = ("RiverPro_test01.PD0", "winriver02_transect.PD0", "winriver02.PD0")
 SEGMENT_M = 2000.0
-
-
-def _tracks(streams: dict, reference: str):
-    """Common epochs (the dvl's, inside the reference's span), the dvl body velocity, the
-    yaw, and the reference's north/east at those epochs."""
-    dvl, att, ref = streams["dvl"], streams["attitude"], streams[reference]
-    t = dvl["t"].to_numpy(float)
-    t_ref = ref["t"].to_numpy(float)
-    inside = (t >= t_ref[0]) & (t <= t_ref[-1])
-    t = t[inside]
-    v_b = dvl[["vx", "vy"]].to_numpy(float)[inside]
-    # yaw interpolated on the unit circle
-    psi = np.radians(att["yaw"].to_numpy(float))
-    ta = att["t"].to_numpy(float)
-    yaw = np.degrees(np.arctan2(np.interp(t, ta, np.sin(psi)), np.interp(t, ta, np.cos(psi))))
-    ne_ref = local_ne(ref["lat"], ref["lon"], float(ref["lat"].iloc[0]), float(ref["lon"].iloc[0]))
-    ne = np.column_stack([np.interp(t, t_ref, ne_ref[:, k]) for k in range(2)])
-    return t, v_b, yaw, ne
 
 
 def _drift(t, v_b, yaw, ne, alpha=0.0, scale=1.0) -> tuple[float, float]:
@@ -63,7 +50,7 @@ def _drift(t, v_b, yaw, ne, alpha=0.0, scale=1.0) -> tuple[float, float]:
 
 def evaluate(streams: dict, reference: str) -> dict:
     """Calibration on the first half, drift before/after on the second half."""
-    t, v_b, yaw, ne = _tracks(streams, reference)
+    t, v_b, yaw, ne = aligned_tracks(streams, reference)
     half = np.searchsorted(t, 0.5 * (t[0] + t[-1]))
     first = slice(0, half + 1)
     second = slice(half, None)

@@ -239,6 +239,40 @@ CALIBRATION_FILE = "dvl_calibration.toml"
 REFERENCES = ("gnss", "usbl", "navlog")
 
 
+def aligned_tracks(streams: dict, reference: str):
+    """The DVL's epochs inside the position reference's span, with what a calibration
+    compares there.
+
+    Parameters
+    ----------
+    streams : dict
+        A mission's streams, with ``dvl``, ``attitude`` and ``reference``.
+    reference : str
+        The position stream (``gnss``, ``usbl`` or ``navlog``).
+
+    Returns
+    -------
+    tuple
+        (t, v_b, yaw, ne): the epochs [s], the DVL's body velocity (x, y) [m/s], the yaw
+        interpolated on the unit circle [deg] and the reference's local north/east [m]
+        (``local_ne`` about its first fix), both at those epochs; rows of the reference
+        without a position are left out.
+    """
+    ref = streams[reference].dropna(subset=["lat", "lon"])
+    dvl, att = streams["dvl"], streams["attitude"]
+    t = dvl["t"].to_numpy(float)
+    t_ref = ref["t"].to_numpy(float)
+    inside = (t >= t_ref[0]) & (t <= t_ref[-1])
+    t = t[inside]
+    v_b = dvl[["vx", "vy"]].to_numpy(float)[inside]
+    psi = np.radians(att["yaw"].to_numpy(float))
+    ta = att["t"].to_numpy(float)
+    yaw = np.degrees(np.arctan2(np.interp(t, ta, np.sin(psi)), np.interp(t, ta, np.cos(psi))))
+    ne_ref = local_ne(ref["lat"], ref["lon"], float(ref["lat"].iloc[0]), float(ref["lon"].iloc[0]))
+    ne = np.column_stack([np.interp(t, t_ref, ne_ref[:, k]) for k in range(2)])
+    return t, v_b, yaw, ne
+
+
 def calibrate_mission(path, reference: str | None = None, window: float = 30.0) -> dict:
     """Heading misalignment and scale of a mission's dvl against its position reference.
 
@@ -287,26 +321,16 @@ def calibrate_mission(path, reference: str | None = None, window: float = 30.0) 
     if not choices or choices[0] not in streams:
         raise MissionError(path, f"calibration needs a position stream ({', '.join(REFERENCES)})")
     ref_name = choices[0]
-    ref = streams[ref_name].dropna(subset=["lat", "lon"])
-    dvl, att = streams["dvl"], streams["attitude"]
-    t = dvl["t"].to_numpy(float)
-    t_ref = ref["t"].to_numpy(float)
-    inside = (t >= t_ref[0]) & (t <= t_ref[-1])
-    if inside.sum() < 10:
+    t, v_b, yaw, ne = aligned_tracks(streams, ref_name)
+    if len(t) < 10:
         raise MissionError(path, f"the dvl and {ref_name} streams hardly overlap in time")
-    t = t[inside]
-    v_b = dvl[["vx", "vy"]].to_numpy(float)[inside]
-    psi = np.radians(att["yaw"].to_numpy(float))
-    ta = att["t"].to_numpy(float)
-    yaw = np.degrees(np.arctan2(np.interp(t, ta, np.sin(psi)), np.interp(t, ta, np.cos(psi))))
-    ne_ref = local_ne(ref["lat"], ref["lon"], float(ref["lat"].iloc[0]), float(ref["lon"].iloc[0]))
-    ne = np.column_stack([np.interp(t, t_ref, ne_ref[:, k]) for k in range(2)])
     try:
         cal = calibrate_dvl(t, dead_reckon(t, v_b, yaw), ne, window=window)
     except ValueError as exc:
         raise MissionError(path, f"calibration failed: {exc}") from None
     try:
-        clock = estimate_clock_offset(dvl, ref).offset
+        ref = streams[ref_name].dropna(subset=["lat", "lon"])
+        clock = estimate_clock_offset(streams["dvl"], ref).offset
     except ValueError:
         clock = float("nan")
     out = path / CALIBRATION_FILE
