@@ -1,12 +1,20 @@
-"""numba's on-disk cache of navfusion's compiled functions, packed to ship elsewhere.
+"""numba's on-disk cache of navfusion's compiled functions: warmed at install, packed to
+ship elsewhere.
 
-A first run compiles the filter's loops (about a minute on 2 cores) and caches the
-machine code beside each module (``__pycache__``, or NUMBA_CACHE_DIR); later runs load it.
-A dask worker on another machine has its own empty cache, so a campaign would pay that
-minute once per worker: ``pack`` reads the cache files of every imported navfusion module
-with cached dispatchers, ``install`` writes them where the receiving process's numba
-looks for them. numba checks each index against the source file's time stamp and the
-CPU, so a worker with another install or processor ignores what it was sent and compiles.
+Compiling the filter's loops takes about a minute on 2 cores; numba caches the machine
+code beside each module (``__pycache__``, or NUMBA_CACHE_DIR) and later runs load it in
+about a second. Two places would otherwise pay that minute on a user's first run:
+
+- a fresh install: the wheel build (``hatch_build.py``) runs ``warm`` (every catalogue
+  filter, forward and smoothed, on a cut of a bundled scenario) and ``export``, and the
+  wheel carries the cache files where the installed package's numba looks for them;
+- a dask worker on another machine: ``pack`` reads the cache files of every imported
+  navfusion module with cached dispatchers, ``install`` writes them where the receiving
+  process's numba looks for them.
+
+numba (0.68 and later) keys each index on a hash of the source file's content, the
+Python and numba versions and the CPU, so a process with another install, numba or
+processor ignores the files it was given and compiles.
 """
 
 from __future__ import annotations
@@ -19,6 +27,20 @@ from pathlib import Path
 from numba.core.registry import CPUDispatcher
 
 CACHE_SUFFIXES = (".nbi", ".nbc")
+# The bundled scenario each catalogue filter is warmed on: one that carries its aids (the
+# compass of mems-dvl-compass for the attitude aid).
+WARM_PASSES = {
+    "ins-dvl": "dvl-survey",
+    "dvl-ahrs": "dvl-survey",
+    "ins-dvl-usbl": "mems-dvl-compass",
+    "ins-usbl": "usbl-survey",
+    "ins-depth": "midwater-dvl-loss",
+    "model-aided": "midwater-dvl-loss",
+    "full": "remus600-descent",
+    "full-estuary": "tamar-runs",
+}
+# Each warm mission's length: every compiled path runs, and the passes stay short.
+WARM_SECONDS = 300.0
 
 
 def _cache_dirs() -> dict[str, tuple[Path, str]]:
@@ -101,3 +123,64 @@ def has_compiled_filter() -> bool:
     from navfusion.filter.loop import fuse
 
     return bool(fuse._cache._cache_file._load_index())
+
+
+def warm(seconds: float = WARM_SECONDS) -> list[str]:
+    """Compile (or load from the cache) every catalogue filter's code, forward and
+    smoothed, and the simulator's, by processing the first ``seconds`` of the bundled
+    scenario WARM_PASSES names for it.
+
+    Parameters
+    ----------
+    seconds : float
+        Length of each warm mission from its first IMU sample.
+
+    Returns
+    -------
+    list of str
+        The passes run, as "filter on scenario" and "filter smoothed on scenario".
+    """
+    from navfusion.io import Mission
+    from navfusion.pipeline import process
+    from navfusion.sim.scenario import simulate
+
+    missions: dict[str, Mission] = {}
+    done = []
+    for filter_name, scenario in WARM_PASSES.items():
+        if scenario not in missions:
+            mission = simulate(scenario)
+            t0 = float(mission.get("imu")["t"].iloc[0])
+            streams = {name: df[df["t"] <= t0 + seconds].reset_index(drop=True)
+                       for name, df in mission.streams.items()}  # fmt: skip
+            missions[scenario] = Mission(settings=mission.settings, streams=streams)
+        for smooth in (False, True):
+            process(missions[scenario], filter=filter_name, smooth=smooth)
+            done.append(f"{filter_name}{' smoothed' if smooth else ''} on {scenario}")
+    return done
+
+
+def export(target: str | Path) -> int:
+    """Write this process's cache files under ``target`` in the package's own layout
+    (``navfusion/filter/__pycache__/loop.fuse-....nbi``), where numba looks for them in
+    an installed copy; returns how many files it wrote.
+
+    Parameters
+    ----------
+    target : str or Path
+        The folder that stands for site-packages (the wheel's root).
+
+    Returns
+    -------
+    int
+        The number of cache files written.
+    """
+    package_parent = Path(sys.modules["navfusion"].__file__).resolve().parent.parent
+    written = 0
+    for name, files in pack().items():
+        source_dir = Path(sys.modules[name].__file__).resolve().parent
+        folder = Path(target) / source_dir.relative_to(package_parent) / "__pycache__"
+        folder.mkdir(parents=True, exist_ok=True)
+        for file_name, data in files.items():
+            (folder / file_name).write_bytes(data)
+            written += 1
+    return written

@@ -21,6 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 GUIDE = (ROOT / "docs" / "user-guide.md").read_text()
 BLOCKS = [(m[1], m[2]) for m in re.finditer(r"^```(bash|python)\n(.*?)^```", GUIDE, re.M | re.S)]
 TIMEOUT_S = 300
+# The install builds the wheel, which compiles every catalogue filter for its cache.
+INSTALL_TIMEOUT_S = 900
 
 # The guide's figure -> the test's (each must appear in the guide as written).
 SHORTER = {"--runs 20": "--runs 2", "runs=20": "runs=2", "--nworkers 2": "--nworkers 1"}
@@ -85,18 +87,31 @@ def _environment() -> dict:
     return env
 
 
-def _run(command: list[str], cwd: Path) -> subprocess.CompletedProcess:
+def _run(command: list[str], cwd: Path, timeout_s: float = TIMEOUT_S,
+         env: dict | None = None) -> subprocess.CompletedProcess:  # fmt: skip
     """Run in a session of its own, so that a hang is ended with everything it started."""
-    proc = subprocess.Popen(command, cwd=cwd, env=_environment(), text=True,
+    proc = subprocess.Popen(command, cwd=cwd, env=env or _environment(), text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             start_new_session=True)  # fmt: skip
     try:
-        out, _ = proc.communicate(timeout=TIMEOUT_S)
+        out, _ = proc.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         out, _ = proc.communicate()
-        pytest.fail(f"timed out after {TIMEOUT_S} s:\n{out}")
+        pytest.fail(f"timed out after {timeout_s} s:\n{out}")
     return subprocess.CompletedProcess(command, proc.returncode, out)
+
+
+def _check_installed_cache(scratch: Path) -> None:
+    """The installed copy (not the checkout: no PYTHONPATH) finds the compiled forward loop
+    in its own cache, which the wheel build put there (hatch_build.py)."""
+    env = {k: v for k, v in _environment().items() if k != "PYTHONPATH"}
+    probe = ("import navfusion, navfusion.compiled_cache as c; "
+             "print(navfusion.__file__, c.has_compiled_filter())")  # fmt: skip
+    result = _run([str(scratch / ".venv" / "bin" / "python"), "-c", probe], scratch, env=env)
+    assert result.returncode == 0, result.stdout
+    where, compiled = result.stdout.split()[-2:]
+    assert "site-packages" in where and compiled == "True", result.stdout
 
 
 def test_the_guide_has_its_sections_and_every_shortening_applies():
@@ -113,18 +128,22 @@ def test_the_guide_has_its_sections_and_every_shortening_applies():
 @pytest.mark.parametrize(("index", "language", "text"), _cases())
 def test_guide_block_runs(index, language, text, scratch):
     code = _test_version(text)
+    installs = "pip install" in code
     if language == "bash":
         shim = f'navfusion() {{ "{sys.executable}" -m navfusion.cli "$@"; }}\n'
-        if "pip install" in code:
+        if installs:
             shim = ""  # the installed console script itself
         # background servers (dask) end with the block, even when a command fails
         prelude = "set -euo pipefail\ntrap 'kill $(jobs -p) 2>/dev/null || true' EXIT\n"
-        result = _run(["bash", "-c", prelude + shim + code], scratch)
+        timeout_s = INSTALL_TIMEOUT_S if installs else TIMEOUT_S
+        result = _run(["bash", "-c", prelude + shim + code], scratch, timeout_s)
     else:
         script = scratch / f"guide_block_{index}.py"
         script.write_text(code)
         result = _run([sys.executable, str(script)], scratch)
     assert result.returncode == 0, f"block {index} failed:\n{code}\n---\n{result.stdout}"
+    if installs and language == "bash":
+        _check_installed_cache(scratch)
     for key, files in MAKES.items():
         if key in text:
             for name in files:
