@@ -49,6 +49,14 @@ HEADING_WINDOW_S = 180.0
 HEADING_REFUSED_TRIGGER = 0.2
 HEADING_STEP_DEG = 30.0
 HEADING_SIGMA_DEG = 15.0
+# the declared heading's check (_heading_check): the declared sigma is widened when the
+# disagreement exceeds 3 sigma of a normal and the widened run's capped NIS sum is lower
+# by more than HEADING_FIT_GAIN (freeing one parameter saves about chi-square(1) where the
+# declared figures hold: 9 at 3 sigma, doubled for the closed loop's correlated NIS);
+# the floor of the disagreement's sigma: a difference too small to matter to navigation
+HEADING_DISAGREEMENT_LIMIT = 3.0
+HEADING_DISAGREEMENT_FLOOR_DEG = 0.1
+HEADING_FIT_GAIN = 20.0
 IMU_COLUMNS = ["gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"]
 
 
@@ -397,6 +405,39 @@ def _heading_score(solution: Solution) -> tuple[float, float]:
     return float(refused.max()), float(capped.mean())
 
 
+def _heading_check(declared: Solution, widened: Solution) -> dict:
+    """How the run from the declared [initial] heading and sigma and the run from the same
+    heading with its sigma widened to HEADING_SIGMA_DEG disagree over the window.
+
+    ``disagreement_deg``, ``disagreement_normalised``: the heading at the window's end,
+    differenced and divided by its sigma under the declared figures, a Hausman (1978)
+    specification test. Where the declared sigma is right both runs estimate the same
+    heading, and the wider run differs from the tighter by a variance of
+    sigma_widened^2 - sigma_declared^2 (the information the declared sigma adds); where the
+    heading is off by more than its sigma allows, the widened run follows the data and the
+    declared run stays near what was declared. ``fit_gain``: the sum of capped NIS (depth's
+    aside) the widened run saves. Both must speak: where the heading is not observable on
+    its own (DVL only: the DVL's misalignment state takes the same rotation) the two runs'
+    headings can part with neither fitting the data better.
+    """
+    a, b = declared.solution["yaw"].iloc[-1], widened.solution["yaw"].iloc[-1]
+    difference = float(wrap_degrees(b - a))
+    s_declared = np.degrees(declared.sigmas["sigma_att_d"].iloc[-1])
+    s_widened = np.degrees(widened.sigmas["sigma_att_d"].iloc[-1])
+    variance = max(s_widened**2 - s_declared**2, HEADING_DISAGREEMENT_FLOOR_DEG**2)
+
+    def capped_nis_sum(solution: Solution) -> float:
+        inn = solution.innovations
+        inn = inn[inn["stream"] != "depth"]
+        return float(np.minimum(inn["nis"], inn["threshold"]).sum())
+
+    return {
+        "disagreement_deg": round(difference, 3),
+        "disagreement_normalised": round(abs(difference) / float(np.sqrt(variance)), 2),
+        "fit_gain": round(capped_nis_sum(declared) - capped_nis_sum(widened), 1),
+    }
+
+
 def _coarse_heading(mission: Mission, config: FilterConfig) -> tuple[Mission, dict]:
     """The mission with its declared launch heading, or a better one found in the data.
 
@@ -409,9 +450,14 @@ def _coarse_heading(mission: Mission, config: FilterConfig) -> tuple[Mission, di
     search (Magill 1965; Groves section 14.4.3 on wide-angle alignment) runs the window
     from headings every HEADING_STEP_DEG, each with a one-sigma of HEADING_SIGMA_DEG so
     the filter can converge from the nearest one, and keeps the heading whose innovations
-    fit best (fewest refusals, then the smallest mean capped NIS/dof). What was declared,
-    what was chosen and every hypothesis's score go into metrics.json's
-    ``initialization.heading_search``.
+    fit best (fewest refusals, then the smallest mean capped NIS/dof). A heading off by a
+    few degrees with a sigma of a fraction of one leaves the gate content but the filter
+    slow to correct it: the window is then run again with the sigma widened to
+    HEADING_SIGMA_DEG, and when the two runs' headings at its end disagree by more than
+    HEADING_DISAGREEMENT_LIMIT of what the declared sigma allows and the widened run fits
+    the innovations better by HEADING_FIT_GAIN (_heading_check), the whole mission runs
+    with the widened sigma. What was declared, what was chosen and
+    every hypothesis's score go into metrics.json's ``initialization.heading_search``.
     """
     initial = mission.settings.initial
     imu = mission.get("imu")
@@ -427,9 +473,6 @@ def _coarse_heading(mission: Mission, config: FilterConfig) -> tuple[Mission, di
     if t_end >= float(imu["t"].iloc[-1]):
         return mission, {}
     window = _window(mission, t_end)
-    refused, _ = _heading_score(_process(window, config, False, None, False, False, None))
-    if refused <= HEADING_REFUSED_TRIGGER:
-        return mission, {}
 
     def with_heading(m: Mission, yaw: float) -> Mission:
         sigma = list(initial.sigma_attitude)
@@ -438,6 +481,29 @@ def _coarse_heading(mission: Mission, config: FilterConfig) -> tuple[Mission, di
         start = initial.model_copy(update=update)
         settings = m.settings.model_copy(update={"initial": start})
         return Mission(settings, m.streams, m.path)
+
+    declared = _process(window, config, False, None, False, False, None)
+    refused, _ = _heading_score(declared)
+    if refused <= HEADING_REFUSED_TRIGGER:
+        if initial.sigma_attitude[2] >= HEADING_SIGMA_DEG:
+            return mission, {}
+        widened = _process(with_heading(window, initial.yaw), config, False, None, False,
+                           False, None)  # fmt: skip
+        check = _heading_check(declared, widened)
+        if (check["disagreement_normalised"] <= HEADING_DISAGREEMENT_LIMIT
+                or check["fit_gain"] <= HEADING_FIT_GAIN):  # fmt: skip
+            return mission, {}
+        report = {
+            "heading_search": {
+                "declared_yaw_deg": initial.yaw,
+                "declared_refused_fraction": round(refused, 3),
+                "declared_sigma_yaw_deg": initial.sigma_attitude[2],
+                **check,
+                "chosen_yaw_deg": initial.yaw,
+                "sigma_yaw_deg": HEADING_SIGMA_DEG,
+            }
+        }
+        return with_heading(mission, initial.yaw), report
 
     scores = {}
     for offset in np.arange(0.0, 360.0, HEADING_STEP_DEG):

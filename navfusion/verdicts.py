@@ -292,14 +292,25 @@ def _filter_verdicts(metrics: dict, sigmas: dict) -> list[dict]:
     if search:
         declared, chosen = search["declared_yaw_deg"], search["chosen_yaw_deg"]
         kept = abs(wrap_degrees(chosen - declared)) < 1e-6
-        outcome = (f"a search over headings kept it, with its sigma widened to "
+        if "disagreement_deg" in search:
+            finding = (f"(sigma {search['declared_sigma_yaw_deg']:g} deg) disagrees by "
+                       f"{abs(search['disagreement_deg']):.1f} deg with the heading the "
+                       f"first minutes of data give ({search['disagreement_normalised']:.1f} "
+                       "times what that sigma allows), which fits them better")  # fmt: skip
+        else:
+            finding = (
+                f"left {search['declared_refused_fraction']:.0%} of a stream's first "
+                "measurements refused"
+            )
+        outcome = (f"the filter kept it, with its sigma widened to "
                    f"{search['sigma_yaw_deg']:g} deg" if kept
-                   else f"the filter started from {chosen:.1f} deg instead")  # fmt: skip
+                   else f"a search over headings started the filter from {chosen:.1f} deg "
+                   "instead")  # fmt: skip
         out.append({
             "stream": "initialization",
             "problem": "heading_widened" if kept else "heading_replaced", **search,
-            "text": f"initialization: the declared heading {declared:.1f} deg "
-            f"left {search['declared_refused_fraction']:.0%} of a stream's first measurements "
-            f"refused; {outcome} (check mission.toml [initial] yaw and [heading] declination)",
+            "text": f"initialization: the declared heading {declared:.1f} deg {finding}; "
+            f"{outcome} (check mission.toml [initial] yaw and sigma_attitude, and [heading] "
+            "declination)",
         })  # fmt: skip
     return out

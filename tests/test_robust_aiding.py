@@ -94,9 +94,8 @@ def test_noise_scale_tracks_the_true_variance_ratio_and_ignores_outliers(dof):
     assert np.median(trace) < 1.2 and min(trace) >= 1.0 and max(trace) <= NOISE_SCALE_MAX
 
 
-@pytest.fixture(scope="module")
-def locked_mission():
-    """200 s DVL-locked at 100 m depth with USBL, from the simulator (sensor figures as
+def _locked(imu: str) -> Mission:
+    """360 s DVL-locked at 100 m depth with USBL, from the simulator (sensor figures as
     the catalogue's)."""
     from navfusion.sim.scenario import load_scenario, simulate
 
@@ -104,6 +103,7 @@ def locked_mission():
     leg = {"altitude": 20.0, "rpm": 700, "duration": 120}
     spec = spec.model_copy(
         update={
+            "sensors": spec.sensors.model_copy(update={"imu": imu}),
             "plan": [
                 {"heading_deg": 0.0, **leg},
                 {"heading_deg": 90.0, **leg},
@@ -117,6 +117,16 @@ def locked_mission():
         }
     )
     return simulate(spec, seed=4)
+
+
+@pytest.fixture(scope="module")
+def locked_mission():
+    return _locked("imu-navigation")
+
+
+@pytest.fixture(scope="module")
+def tactical_locked_mission():
+    return _locked("imu-tactical")
 
 
 def _restated(mission, rng, depth_sigma, dvl_sigma, usbl_sigma):
@@ -233,3 +243,37 @@ def test_another_vehicles_model_is_refused_and_the_run_done_without_it(tmp_path)
     states = full.states.model_copy(update={"model_bias": None})
     without = process(mission, filter=full.model_copy(update={"aiding": aiding, "states": states}))
     np.testing.assert_allclose(wrong.solution["north"], without.solution["north"], atol=1e-9)
+
+
+def test_a_launch_heading_5_deg_off_a_half_degree_sigma_is_widened_and_corrected(
+    tactical_locked_mission,
+):
+    """A tactical IMU (a navigation-grade one finds its heading within the window anyway):
+    10 declared sigmas off leaves the gate content (no search), but the window run with
+    the sigma widened ends more than 3 sigma from the declared run and fits the fixes
+    better: the mission then runs with the widened sigma and its heading comes right."""
+    locked_mission = tactical_locked_mission
+    s = locked_mission.settings
+    truth_yaw = s.initial.yaw
+    sigma = (*s.initial.sigma_attitude[:2], 0.5)
+    start = s.initial.model_copy(update={"yaw": truth_yaw + 5.0, "sigma_attitude": sigma})
+    sol = process(Mission(s.model_copy(update={"initial": start}), locked_mission.streams, None),
+                  filter="ins-dvl-usbl")  # fmt: skip
+    search = sol.metrics["initialization"]["heading_search"]
+    assert search["chosen_yaw_deg"] == pytest.approx(truth_yaw + 5.0)
+    assert search["sigma_yaw_deg"] == 15.0 and search["declared_sigma_yaw_deg"] == 0.5
+    assert search["disagreement_normalised"] > 3.0 and search["fit_gain"] > 20.0
+    texts = [v["text"] for v in sol.metrics["verdicts"] if v["stream"] == "initialization"]
+    assert len(texts) == 1 and "disagrees by" in texts[0] and "widened to 15 deg" in texts[0]
+    truth = locked_mission.get("truth")
+    table = sol.solution
+    late = table["t"] > table["t"].iloc[0] + 180.0
+    yaw_err = (table["yaw"][late] - np.interp(table["t"][late], truth["t"], truth["yaw"])
+               + 180.0) % 360.0 - 180.0  # fmt: skip
+    # kept at its declared sigma the filter is still 0.5 deg off after 3 minutes
+    assert np.abs(yaw_err).max() < 0.35
+    # the same error declared with a sigma that covers it is left alone
+    honest = start.model_copy(update={"sigma_attitude": (*sigma[:2], 5.0)})
+    kept = process(Mission(s.model_copy(update={"initial": honest}), locked_mission.streams,
+                           None), filter="ins-dvl-usbl")  # fmt: skip
+    assert "heading_search" not in kept.metrics["initialization"]
