@@ -208,6 +208,7 @@ def process(
             scratch.mkdir(exist_ok=True)
             tuned_path = scratch / f"{Path(filter).stem}-tuned.toml"
             filter = str(_tune_and_print(loaded, filter, tuned_path))
+        _note_first_compile()
         solution = run_process(
             loaded, filter=filter, smooth=smooth, rate_hz=rate, progress=True, debug=debug,
             threads=threads,
@@ -231,6 +232,18 @@ def process(
     _print_verdicts(m.get("verdicts", []))
     if strict and m.get("verdicts"):
         raise typer.Exit(code=EXIT_VERDICT)
+
+
+def _note_first_compile() -> None:
+    """Say that this run compiles when numba's cache holds no compiled filter for this
+    install (installed with NAVFUSION_NO_WARM, numba upgraded since, another CPU): the
+    otherwise silent minute is then explained (navfusion.compiled_cache)."""
+    from navfusion.compiled_cache import has_compiled_filter
+
+    if not has_compiled_filter():
+        console.print("note: numba's cache holds no compiled filter for this install; this "
+                      "run compiles it (about a minute on 2 cores) and later runs load it",
+                      soft_wrap=True)  # fmt: skip
 
 
 def _check_rate_against(rate: float | None, mission) -> None:
@@ -317,6 +330,7 @@ def run(
     from navfusion.runner import run_scenario
 
     check_output_path(out)
+    _note_first_compile()
     with output_lock(out):
         report_path = run_scenario(
             scenario, out, seed=seed, smooth=smooth, filters=filter, runs=runs,

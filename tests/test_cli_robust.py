@@ -167,6 +167,20 @@ def test_process_prints_recoveries_and_verdicts_and_strict_exits_3(mission_dir, 
     assert strict.exit_code == 3
 
 
+def test_a_run_that_must_compile_says_so_and_one_that_loads_says_nothing(
+    mission_dir, tmp_path, monkeypatch
+):
+    import navfusion.compiled_cache as compiled_cache
+
+    note = "this run compiles it"
+    invoke("process", mission_dir, "--out", tmp_path / "a", "--filter", FILTER)  # cached now
+    loaded = invoke("process", mission_dir, "--out", tmp_path / "a", "--filter", FILTER)
+    assert loaded.exit_code == 0 and note not in loaded.output
+    monkeypatch.setattr(compiled_cache, "has_compiled_filter", lambda: False)
+    cold = invoke("process", mission_dir, "--out", tmp_path / "b", "--filter", FILTER)
+    assert cold.exit_code == 0 and note in cold.output
+
+
 def test_a_clean_run_has_no_verdict_and_strict_passes(mission_dir, tmp_path):
     result = invoke("process", mission_dir, "--out", tmp_path / "o", "--filter", FILTER,
                     "--strict")  # fmt: skip
