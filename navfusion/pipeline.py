@@ -7,7 +7,9 @@ and assemble the solution table and metrics.json of the contract (docs/mission-f
 
 from __future__ import annotations
 
+import logging
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -141,10 +143,43 @@ def process(
     # the folder loader's checks, also for a Mission built in Python (MissionError)
     mission = prepare_mission(mission_or_path if isinstance(mission_or_path, Mission)
                               else load_mission(mission_or_path))  # fmt: skip
-    with threadpool_limits(limits=1, user_api="blas"):
+    with threadpool_limits(limits=1, user_api="blas"), _each_message_once():
         solution = _process(mission, filter, smooth, rate_hz, progress, debug, threads)
     config = None if not isinstance(filter, FilterConfig) and is_dvl_ahrs(filter) else filter
     return finish_solution(solution, mission, config)
+
+
+class _FirstOfEach(logging.Filter):
+    """Passes each distinct record (logger, level, message) once."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: set[tuple[str, int, str]] = set()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        key = (record.name, record.levelno, record.getMessage())
+        if key in self.seen:
+            return False
+        self.seen.add(key)
+        return True
+
+
+@contextmanager
+def _each_message_once():
+    """Within one ``process`` call, navfusion's loggers say each distinct message once: a
+    mission's aids are built for every pass over it (the heading window's runs, the force
+    balance's first pass, the run itself), and what a build finds (which vehicle model,
+    a model made for another vehicle) is the same each time."""
+    once = _FirstOfEach()
+    loggers = [logging.getLogger(name) for name in list(logging.root.manager.loggerDict)
+               if name == "navfusion" or name.startswith("navfusion.")]  # fmt: skip
+    for logger in loggers:
+        logger.addFilter(once)
+    try:
+        yield
+    finally:
+        for logger in loggers:
+            logger.removeFilter(once)
 
 
 def _process(mission_or_path, filter, smooth, rate_hz, progress, debug, threads) -> Solution:

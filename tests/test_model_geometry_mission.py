@@ -77,7 +77,8 @@ def test_full_runs_on_the_geometry_prior(mission_dir, caplog):
     assert mission.settings.vehicle.nominal_speed == 1.54
     with caplog.at_level(logging.WARNING, logger="navfusion.aiding"):
         sol = process(mission, "full")
-    assert any("geometry prior" in r.getMessage() for r in caplog.records)
+    # said once, though the model velocity, WVAM and observer of every pass build it
+    assert sum("geometry prior" in r.getMessage() for r in caplog.records) == 1
     assert sol.metrics["streams"]["model_velocity"]["used"] > 0
     acc = sol.metrics["accuracy"]["whole_run"]
     # measured 0.73 %DT (ins-dvl 0.29, the true model 0.30); a prior with the steady speed
