@@ -3,17 +3,14 @@ that the first ``navfusion process`` after ``pip install .`` loads machine code 
 compiling for about a minute (navfusion.compiled_cache).
 
 The hook asks for the project's runtime dependencies in the build environment
-(``dependencies``) and runs navfusion.compiled_cache.warm in a child process of it:
-
-- for a wheel, with numba's cache pointed at a temporary folder, then exports the files
-  in the package's layout and adds them to the wheel;
-- for an editable install, into the source tree's own ``__pycache__`` folders, which the
-  editable install reads (or NUMBA_CACHE_DIR, when set, as numba would at run time).
-
-The cache is valid where it was built (this machine's CPU, Python and numba), which is
-where ``pip install`` uses it; elsewhere numba ignores it and compiles.
-``NAVFUSION_NO_WARM=1`` skips the warm-up and its dependencies. A failed warm-up is
-reported and leaves no cache: the install never fails for it.
+(``dependencies``) and runs navfusion.compiled_cache.warm in a child process of it, with
+numba's cache pointed at a temporary folder, then exports the files in the package's
+layout and adds them to the wheel. The cache is valid where it was built (this machine's
+CPU, Python and numba), which is where ``pip install .`` uses it; elsewhere numba ignores
+it and compiles. An editable install (``pip install -e .``) is not warmed: its code is
+being changed, and each change recompiles what it touches anyway. ``NAVFUSION_NO_WARM=1``
+skips the warm-up and its dependencies (a wheel meant for other machines). A failed
+warm-up is reported and leaves a wheel without the cache: the install never fails for it.
 """
 
 from __future__ import annotations
@@ -30,8 +27,8 @@ from hatchling.builders.hooks.plugin.interface import BuildHookInterface
 SKIP_VARIABLE = "NAVFUSION_NO_WARM"
 WARM_AND_EXPORT = (
     "import sys; from navfusion.compiled_cache import warm, export; "
-    "passes = warm(); files = export(sys.argv[1]) if sys.argv[1] else 'in place'; "
-    "print(f'navfusion: {len(passes)} warm passes, cache files: {files}')"
+    "passes = warm(); files = export(sys.argv[1]); "
+    "print(f'navfusion: {len(passes)} warm passes, {files} cache files')"
 )
 
 
@@ -43,20 +40,15 @@ class CompiledCacheHook(BuildHookInterface):
         return [] if os.environ.get(SKIP_VARIABLE) else list(self.metadata.core.dependencies)
 
     def initialize(self, version: str, build_data: dict) -> None:
-        if self.target_name != "wheel" or os.environ.get(SKIP_VARIABLE):
+        if self.target_name != "wheel" or version != "standard" or os.environ.get(SKIP_VARIABLE):
             return
         self._scratch = Path(tempfile.mkdtemp(prefix="navfusion-cache-"))
-        path = os.pathsep.join(p for p in (self.root, os.environ.get("PYTHONPATH")) if p)
-        env = dict(os.environ, PYTHONPATH=path)
         tree = self._scratch / "wheel"
-        if version == "standard":
-            env["NUMBA_CACHE_DIR"] = str(self._scratch / "numba")
-            export_to = str(tree)
-        else:
-            export_to = ""  # the editable install reads the cache where the warm-up writes it
-        self.app.display_info("navfusion: compiling the filters for numba's cache")
+        path = os.pathsep.join(p for p in (self.root, os.environ.get("PYTHONPATH")) if p)
+        env = dict(os.environ, PYTHONPATH=path, NUMBA_CACHE_DIR=str(self._scratch / "numba"))
+        self.app.display_info("navfusion: compiling the filters for the wheel's numba cache")
         result = subprocess.run(
-            [sys.executable, "-c", WARM_AND_EXPORT, export_to],
+            [sys.executable, "-c", WARM_AND_EXPORT, str(tree)],
             env=env, cwd=self._scratch, capture_output=True, text=True,
         )  # fmt: skip
         if result.returncode != 0:
@@ -66,10 +58,9 @@ class CompiledCacheHook(BuildHookInterface):
             )
             return
         self.app.display_info(result.stdout.strip())
-        if export_to:
-            for file in tree.rglob("*"):
-                if file.is_file():
-                    build_data["force_include"][str(file)] = file.relative_to(tree).as_posix()
+        for file in tree.rglob("*"):
+            if file.is_file():
+                build_data["force_include"][str(file)] = file.relative_to(tree).as_posix()
 
     def finalize(self, version: str, build_data: dict, artifact_path: str) -> None:
         scratch = getattr(self, "_scratch", None)
