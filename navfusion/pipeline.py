@@ -426,16 +426,23 @@ def _window(mission: Mission, t_end: float) -> Mission:
     return Mission(mission.settings, streams, None)
 
 
+def _capped_nis(solution: Solution) -> tuple[pd.DataFrame, pd.Series]:
+    """A window's gated innovations but depth's (the one aid a heading does not change),
+    and their NIS each capped at its gate threshold, so that one outlier cannot decide."""
+    inn = solution.innovations
+    inn = inn[inn["stream"] != "depth"]
+    return inn, np.minimum(inn["nis"], inn["threshold"])
+
+
 def _heading_score(solution: Solution) -> tuple[float, float]:
     """(refused fraction of the worst stream, mean capped NIS/dof) of a window's gated
     measurements but depth's: a
     heading far off shows as innovations the gate refuses; capping each NIS at its
     threshold keeps one outlier from deciding."""
-    inn = solution.innovations
-    inn = inn[inn["stream"] != "depth"]  # the one aid a heading does not change
+    inn, capped = _capped_nis(solution)
     if not len(inn):
         return 0.0, 0.0
-    capped = np.minimum(inn["nis"], inn["threshold"]) / inn["dof"]
+    capped = capped / inn["dof"]
     refused = 1.0 - inn.groupby("stream")["accepted"].mean()  # the worst stream decides
     return float(refused.max()), float(capped.mean())
 
@@ -460,16 +467,11 @@ def _heading_check(declared: Solution, widened: Solution) -> dict:
     s_declared = np.degrees(declared.sigmas["sigma_att_d"].iloc[-1])
     s_widened = np.degrees(widened.sigmas["sigma_att_d"].iloc[-1])
     variance = max(s_widened**2 - s_declared**2, HEADING_DISAGREEMENT_FLOOR_DEG**2)
-
-    def capped_nis_sum(solution: Solution) -> float:
-        inn = solution.innovations
-        inn = inn[inn["stream"] != "depth"]
-        return float(np.minimum(inn["nis"], inn["threshold"]).sum())
-
+    gain = float(_capped_nis(declared)[1].sum() - _capped_nis(widened)[1].sum())
     return {
         "disagreement_deg": round(difference, 3),
         "disagreement_normalised": round(abs(difference) / float(np.sqrt(variance)), 2),
-        "fit_gain": round(capped_nis_sum(declared) - capped_nis_sum(widened), 1),
+        "fit_gain": round(gain, 1),
     }
 
 
@@ -517,42 +519,32 @@ def _coarse_heading(mission: Mission, config: FilterConfig) -> tuple[Mission, di
         settings = m.settings.model_copy(update={"initial": start})
         return Mission(settings, m.streams, m.path)
 
-    declared = _process(window, config, False, None, False, False, None)
+    def run(m: Mission) -> Solution:
+        return _process(m, config, False, None, False, False, None)
+
+    def found(chosen: float, **details) -> dict:
+        return {"heading_search": {"declared_yaw_deg": initial.yaw,
+                                   "declared_refused_fraction": round(refused, 3),
+                                   "chosen_yaw_deg": chosen, "sigma_yaw_deg": HEADING_SIGMA_DEG,
+                                   **details}}  # fmt: skip
+
+    declared = run(window)
     refused, _ = _heading_score(declared)
     if refused <= HEADING_REFUSED_TRIGGER:
         if initial.sigma_attitude[2] >= HEADING_SIGMA_DEG:
             return mission, {}
-        widened = _process(with_heading(window, initial.yaw), config, False, None, False,
-                           False, None)  # fmt: skip
-        check = _heading_check(declared, widened)
+        check = _heading_check(declared, run(with_heading(window, initial.yaw)))
         if (check["disagreement_normalised"] <= HEADING_DISAGREEMENT_LIMIT
                 or check["fit_gain"] <= HEADING_FIT_GAIN):  # fmt: skip
             return mission, {}
-        report = {
-            "heading_search": {
-                "declared_yaw_deg": initial.yaw,
-                "declared_refused_fraction": round(refused, 3),
-                "declared_sigma_yaw_deg": initial.sigma_attitude[2],
-                **check,
-                "chosen_yaw_deg": initial.yaw,
-                "sigma_yaw_deg": HEADING_SIGMA_DEG,
-            }
-        }
+        report = found(initial.yaw, declared_sigma_yaw_deg=initial.sigma_attitude[2], **check)
         return with_heading(mission, initial.yaw), report
 
     scores = {}
     for offset in np.arange(0.0, 360.0, HEADING_STEP_DEG):
         yaw = initial.yaw + float(offset)
-        trial = _process(with_heading(window, yaw), config, False, None, False, False, None)
-        scores[round(float(wrap_degrees(yaw)), 3)] = _heading_score(trial)
+        scores[round(float(wrap_degrees(yaw)), 3)] = _heading_score(run(with_heading(window, yaw)))
     best = min(scores, key=lambda yaw: scores[yaw])
-    report = {
-        "heading_search": {
-            "declared_yaw_deg": initial.yaw,
-            "declared_refused_fraction": round(refused, 3),
-            "chosen_yaw_deg": best,
-            "sigma_yaw_deg": HEADING_SIGMA_DEG,
-            "hypotheses": {str(k): [round(v[0], 3), round(v[1], 3)] for k, v in scores.items()},
-        }
-    }
+    report = found(best, hypotheses={str(k): [round(v[0], 3), round(v[1], 3)]
+                                     for k, v in scores.items()})  # fmt: skip
     return with_heading(mission, best), report
