@@ -59,6 +59,11 @@ HEADING_SIGMA_DEG = 15.0
 HEADING_DISAGREEMENT_LIMIT = 3.0
 HEADING_DISAGREEMENT_FLOOR_DEG = 0.1
 HEADING_FIT_GAIN = 20.0
+# The streams whose innovations judge a launch heading: velocity and position over ground
+# and the heading itself. The others (depth; the ADCP, model velocity, WVAM and observer
+# through the current states) say nothing of it in a window too short for the current to
+# be known, and in turbulent water the ADCP's refusals would start a search by themselves.
+HEADING_EVIDENCE = ("dvl", "usbl", "gnss", "attitude")
 IMU_COLUMNS = ["gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"]
 
 
@@ -427,18 +432,17 @@ def _window(mission: Mission, t_end: float) -> Mission:
 
 
 def _capped_nis(solution: Solution) -> tuple[pd.DataFrame, pd.Series]:
-    """A window's gated innovations but depth's (the one aid a heading does not change),
-    and their NIS each capped at its gate threshold, so that one outlier cannot decide."""
+    """A window's gated innovations of the HEADING_EVIDENCE streams, and their NIS each
+    capped at its gate threshold, so that one outlier cannot decide."""
     inn = solution.innovations
-    inn = inn[inn["stream"] != "depth"]
+    inn = inn[inn["stream"].isin(HEADING_EVIDENCE)]
     return inn, np.minimum(inn["nis"], inn["threshold"])
 
 
 def _heading_score(solution: Solution) -> tuple[float, float]:
     """(refused fraction of the worst stream, mean capped NIS/dof) of a window's gated
-    measurements but depth's: a
-    heading far off shows as innovations the gate refuses; capping each NIS at its
-    threshold keeps one outlier from deciding."""
+    HEADING_EVIDENCE measurements: a heading far off shows as innovations the gate
+    refuses; capping each NIS at its threshold keeps one outlier from deciding."""
     inn, capped = _capped_nis(solution)
     if not len(inn):
         return 0.0, 0.0
@@ -457,10 +461,10 @@ def _heading_check(declared: Solution, widened: Solution) -> dict:
     heading, and the wider run differs from the tighter by a variance of
     sigma_widened^2 - sigma_declared^2 (the information the declared sigma adds); where the
     heading is off by more than its sigma allows, the widened run follows the data and the
-    declared run stays near what was declared. ``fit_gain``: the sum of capped NIS (depth's
-    aside) the widened run saves. Both must speak: where the heading is not observable on
-    its own (DVL only: the DVL's misalignment state takes the same rotation) the two runs'
-    headings can part with neither fitting the data better.
+    declared run stays near what was declared. ``fit_gain``: the sum of capped NIS (of the
+    HEADING_EVIDENCE streams) the widened run saves. Both must speak: where the heading is
+    not observable on its own (DVL only: the DVL's misalignment state takes the same
+    rotation) the two runs' headings can part with neither fitting the data better.
     """
     a, b = declared.solution["yaw"].iloc[-1], widened.solution["yaw"].iloc[-1]
     difference = float(wrap_degrees(b - a))
