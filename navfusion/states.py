@@ -134,6 +134,16 @@ class StateLayout:
         return slice(start, start + 2 * self.n_layers)
 
     @property
+    def water_states(self) -> np.ndarray:
+        """1.0 on the current and current-profile states, 0.0 elsewhere (n,): what an
+        ensemble that only maps the water may update (navfusion.filter.eskf.consider)."""
+        mask = np.zeros(self.n)
+        if self.current != ABSENT:
+            mask[self.current : self.current + 3] = 1.0
+        mask[self.profile] = 1.0
+        return mask
+
+    @property
     def has_current(self) -> bool:
         """The filter estimates the water current (at the vehicle, in layers, or both)."""
         return self.current != ABSENT or self.current_profile != ABSENT

@@ -23,10 +23,15 @@ class AdcpAidConfig(AidConfig):
     ``sigma`` [m/s] per bin and axis, used when mission.toml [adcp] gives none; bins
     nearer than ``min_range`` [m] (at least the mission's blanking distance) are not used;
     of the rest, every ``stride``-th bin up to ``max_bins`` per ensemble, from
-    ``directions``.
+    ``directions``. ``map_within_lock`` [s]: while the DVL had a bottom-track sample
+    accepted within this time, an ensemble updates the current states only and leaves the
+    navigation states as they are (a Schmidt consider update, navfusion.filter.eskf.
+    consider): with bottom lock the velocity is the DVL's, and the ADCP's part is to map
+    the water for when lock is lost; 0 lets every ensemble update everything.
     """
 
     sigma: Positive = 0.05
+    map_within_lock: Annotated[float, Field(ge=0)] = 0.0
     min_range: Annotated[float, Field(ge=0)] = 0.0
     stride: Annotated[int, Field(ge=1)] = 1
     max_bins: Annotated[int, Field(ge=1)] = 30
@@ -69,7 +74,7 @@ class AdcpAid(Aid):
 
     def __init__(self, df, sigma: float, min_range: float, stride: int, max_bins: int,
                  directions, datum_height: float, layout: StateLayout,
-                 grid: ProfileGrid | None):  # fmt: skip
+                 grid: ProfileGrid | None, map_within_lock: float = 0.0):  # fmt: skip
         vel = df[["vx", "vy", "vz"]].to_numpy(float)
         t_bin = df["t"].to_numpy(float)
         # vectorized comparisons on the (arrow) string column; to_numpy(str) costs 50x more
@@ -105,6 +110,7 @@ class AdcpAid(Aid):
         self.grid_args = grid_args(grid)
         self.reacquire = layout.profile if layout.current_profile >= 0 else slice(3, 6)
         self.dof = 3
+        self.map_within_lock = map_within_lock
 
     def row_dof(self, rows: np.ndarray) -> np.ndarray:
         """3 per bin of each ensemble."""
@@ -124,6 +130,7 @@ def build(mission, config: AdcpAidConfig, context) -> AdcpAid:
     return AdcpAid(
         mission.get("adcp"), sigma, max(config.min_range, s.adcp.blanking), config.stride,
         config.max_bins, config.directions, s.datum.height, context.layout, context.grid,
+        config.map_within_lock,
     )  # fmt: skip
 
 

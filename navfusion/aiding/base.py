@@ -119,6 +119,7 @@ class Aid:
     model = None  # the compiled model of ``kind``: staticmethod(the module's model)
     reacquire: slice = slice(0, 0)
     missing_reason: str = "missing_value"  # what an empty row means for this stream
+    map_within_lock: float = 0.0  # s; > 0: only maps the water while the DVL is locked
 
     def __init__(self, t: np.ndarray, values: np.ndarray, layout: StateLayout):
         self.t = np.asarray(t, dtype=float)

@@ -302,6 +302,31 @@ def normalized_innovation_squared(nu: np.ndarray, S: np.ndarray) -> float:
 
 
 @njit(cache=True)
+def consider(P: np.ndarray, H: np.ndarray, R: np.ndarray, free: np.ndarray):
+    """(H_f, R_f) of a measurement that may update only the states where ``free`` is 1.
+
+    The other ("considered") states keep their estimate and covariance: their part of the
+    measurement, H_c = H diag(1 - free), is folded into the noise, R_f = R + H_c P H_c^T,
+    and H_f = H diag(free). With no covariance between the free and the considered states
+    this is the Schmidt-Kalman update exactly (Schmidt 1966; Simon, *Optimal State
+    Estimation*, section 7.5): S and the free states' gain and covariance are the optimal
+    update's, and the considered states' gain is zero; the cross covariance then stays
+    zero, as no update of this kind creates it.
+    """
+    m, n = H.shape
+    H_f = H * free
+    H_c = H - H_f
+    HcP = H_c @ P
+    R_f = R + HcP @ H_c.T
+    for a in range(m):  # symmetric to rounding
+        for b in range(a):
+            v = 0.5 * (R_f[a, b] + R_f[b, a])
+            R_f[a, b] = v
+            R_f[b, a] = v
+    return H_f, R_f
+
+
+@njit(cache=True)
 def joseph_update(
     P: np.ndarray, H: np.ndarray, R: np.ndarray, nu: np.ndarray, S: np.ndarray, HP: np.ndarray
 ) -> np.ndarray:

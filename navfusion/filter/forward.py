@@ -410,9 +410,13 @@ class ForwardPass:
         cuts = np.r_[0, np.searchsorted(g_epoch, s.restarts), np.arange(0, G, CHUNK_GROUPS), G]
         cuts = np.unique(np.clip(cuts, 0, G))
         indices = aids[0].layout.measurement_indices if aids else np.zeros(6, np.int64)
-        packed = PackedAids(*pack, indices, *grid_args)
+        water = aids[0].layout.water_states if aids else np.zeros(self.P.shape[0])
+        packed = PackedAids(*pack, indices, *grid_args, water)
+        map_within = np.array([aid.map_within_lock for aid in aids], float)
+        lock_aid = next((a for a, aid in enumerate(aids) if aid.stream == "dvl"), -1)
         queue = MeasurementQueue(g_epoch, g_first, g_end, s.aid, s.row, s.t, dof, threshold)
-        settings = GateSettings(reacquire_after, agree_needed, outage, soft_limit, scale_step)
+        settings = GateSettings(reacquire_after, agree_needed, outage, soft_limit, scale_step,
+                                map_within, lock_aid)  # fmt: skip
         out = Outcomes(self.code, self.nis, self.noise_scale, reacquired, self.softened)
         bar = _progress(progress and G >= PROGRESS_MIN_GROUPS, G)
         e_prev = 0

@@ -27,6 +27,7 @@ from navfusion.filter.covariance_log import (
 from navfusion.filter.error_model import system_matrix
 from navfusion.filter.eskf import (
     apply_update,
+    consider,
     decay_nominal,
     discretize_blocks,
     gate_statistics,
@@ -133,16 +134,21 @@ class PackedAids(NamedTuple):
     layout_idx: np.ndarray  # StateLayout.measurement_indices
     top: float
     thickness: float
+    water_states: np.ndarray  # StateLayout.water_states
 
 
 class GateSettings(NamedTuple):
-    """Per aid, its gate's settings (navfusion.aiding.base.GateConfig)."""
+    """Per aid, its gate's settings (navfusion.aiding.base.GateConfig); ``map_within``
+    [s] per aid (0: never), while the bottom-lock aid ``lock_aid`` (-1: none) accepted a
+    sample within that time, the aid only maps the water (eskf.consider)."""
 
     reacquire_after: np.ndarray
     agree_needed: np.ndarray
     outage: np.ndarray
     soft_limit: np.ndarray
     scale_step: np.ndarray
+    map_within: np.ndarray
+    lock_aid: int
 
 
 class GateMemory(NamedTuple):
@@ -246,9 +252,10 @@ def fuse(g0: int, g1: int, e_prev: int, queue: MeasurementQueue, imu: ImuSamples
     kinds, items, item_start, spans = aids.kinds, aids.items, aids.item_start, aids.spans
     span_start, params, reacq, layout_idx = (aids.span_start, aids.params, aids.reacquire,
                                              aids.layout_idx)  # fmt: skip
-    top, thickness = aids.top, aids.thickness
+    top, thickness, water_states = aids.top, aids.thickness, aids.water_states
     reacquire_after, agree_needed, outage = gates.reacquire_after, gates.agree_needed, gates.outage
     soft_limit, scale_step = gates.soft_limit, gates.scale_step
+    map_within, lock_aid = gates.map_within, gates.lock_aid
     gate_state, run_nu, run_t, run_R = (gate_memory.state, gate_memory.run_nu,
                                         gate_memory.run_t, gate_memory.run_R)  # fmt: skip
     run_dx, run_count, cum_dx = gate_memory.run_dx, gate_memory.run_count, gate_memory.cum_dx
@@ -285,6 +292,11 @@ def fuse(g0: int, g1: int, e_prev: int, queue: MeasurementQueue, imu: ImuSamples
             if scale != 1.0:
                 R_c = R_c * scale
                 residual = residual / scale
+            if (map_within[a] > 0.0 and lock_aid >= 0
+                    and q_t[j] - gate_state[lock_aid, LAST_ACCEPTED] <= map_within[a]):  # fmt: skip
+                # bottom lock holds the navigation: the water's turbulence, which the
+                # current states cannot follow, must not move it
+                H_c, R_c = consider(P, H_c, R_c, water_states)
             S, HP, nis = gate_statistics(P, H_c, R_c, nu_c)
             nis += residual  # what compression set aside (navfusion.linalg.compress_measurement)
             nis_out[j] = nis

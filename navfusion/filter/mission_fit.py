@@ -43,9 +43,27 @@ def _adcp_reach(mission, config: FilterConfig) -> tuple[float, float]:
     return reach["up"], reach["down"]
 
 
+# the aids that observe the current states; the ADCP only where the mission logs one
+WATER_AIDS = ("model_velocity", "wvam", "observer")
+
+
+def _without_unobserved_water(config: FilterConfig, mission) -> FilterConfig:
+    """``config`` without its current states (and its adcp aid) when nothing would observe
+    them: no model-based current aid and no adcp stream to map the water."""
+    aiding = config.aiding
+    if any(getattr(aiding, name) is not None for name in WATER_AIDS):
+        return config
+    if aiding.adcp is not None and mission.get("adcp") is not None and len(mission.get("adcp")):
+        return config
+    states = config.states.model_copy(update={"current": None, "current_profile": None})
+    aiding = aiding.model_copy(update={"adcp": None})
+    return config.model_copy(update={"states": states, "aiding": aiding})
+
+
 def fit_to_mission(config: FilterConfig, mission) -> FilterConfig:
     """``config`` with its current profile cut to the layers the mission can touch
-    (unchanged without a profile or without a logged vehicle depth), and without the
+    (unchanged without a profile or without a logged vehicle depth), without current
+    states nothing would observe (_without_unobserved_water), and without the
     heading-bias state when the mission has no attitude stream for it to bias (it would
     be observed by nothing)."""
     if config.states.heading_bias is not None and (
@@ -53,6 +71,7 @@ def fit_to_mission(config: FilterConfig, mission) -> FilterConfig:
     ):
         states = config.states.model_copy(update={"heading_bias": None})
         config = config.model_copy(update={"states": states})
+    config = _without_unobserved_water(config, mission)
     profile = config.states.current_profile
     depths = _vehicle_depths(mission) if profile is not None else None
     if depths is None:
