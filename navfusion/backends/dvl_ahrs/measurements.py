@@ -7,14 +7,16 @@ from __future__ import annotations
 import numpy as np
 import pymap3d
 
+from navfusion.aiding.gnss import surface_limit
 from navfusion.backends.dvl_ahrs.model import N_STATES
 from navfusion.filter.gating import Gate
+from navfusion.sensor_specs import load_sensor
 
 
 class Fixes:
     """Horizontal fixes of one stream as NED metres from the datum, with variances."""
 
-    def __init__(self, name, frame, default_sigma, datum, max_depth=None):
+    def __init__(self, name, frame, default_sigma, datum, max_depth=np.inf):
         self.stream = name
         self.t = frame["t"].to_numpy(float)
         lat, lon = frame["lat"].to_numpy(float), frame["lon"].to_numpy(float)
@@ -29,7 +31,7 @@ class Fixes:
         self.H[0, 0] = self.H[1, 1] = 1.0
 
     def measure(self, i, x):
-        if self.max_depth is not None and x[2] > self.max_depth:
+        if x[2] > self.max_depth:
             return "submerged"
         return self.z[i] - x[:2], self.H, np.eye(2) * self.variance[i]
 
@@ -65,9 +67,12 @@ def aid_sources(mission, cfg, datum, depth_src):
         if name == "usbl":
             fixes = Fixes(name, frame, settings.usbl.sigma_h, datum)
         else:
-            from navfusion.sensor_specs import load_sensor
-
-            fixes = Fixes(name, frame, load_sensor("gnss").sigma_h_m, datum, aid_cfg.max_depth)
+            stated = settings.gnss.sigma_h
+            default = stated if stated is not None else load_sensor("gnss").sigma_h_m
+            # without a depth reading the depth is the DVL's vertical velocity integrated,
+            # which drifts (a boat's ADCP): not a reason to refuse a fix (gnss.surface_limit)
+            limit = surface_limit(depth_src is not None, aid_cfg.max_depth)
+            fixes = Fixes(name, frame, default, datum, limit)
         sources.append(fixes)
         gate = aid_cfg.gate
         gates.append(Gate(gate.probability, 2, gate.reacquire_after, gate.reacquire_outage))
