@@ -6,6 +6,7 @@ from filterpy.common import van_loan_discretization
 
 from navfusion.filter.error_model import noise_density, system_matrix
 from navfusion.filter.eskf import (
+    consider,
     discretize,
     discretize_blocks,
     downdate_factor,
@@ -99,6 +100,46 @@ def test_joseph_update_matches_textbook_kalman_update():
     np.testing.assert_allclose(P_work, 0.5 * (expected + expected.T), rtol=1e-8, atol=1e-10)
     nis = normalized_innovation_squared(nu, S)
     assert nis == pytest.approx(nu @ np.linalg.solve(H @ P @ H.T + R, nu))
+
+
+def test_consider_gives_the_schmidt_kalman_update_but_its_cross_covariance():
+    """With no covariance between free and considered states, joseph_update on
+    consider()'s (H_f, R_f) matches the Schmidt-Kalman update computed by hand (Simon,
+    Optimal State Estimation, section 7.5): gain K = P H^T S^-1 with its considered rows
+    zeroed, P+ = (I - K H) P (I - K H)^T + K R K^T, on the free states' estimate and
+    covariance and the NIS; the considered states keep theirs; the cross covariance
+    stays zero where Schmidt's is -P_cc H_c^T K_f^T (what consider drops)."""
+    rng = np.random.default_rng(11)
+    n, free_idx = 12, np.arange(8, 12)
+    free = np.zeros(n)
+    free[free_idx] = 1.0
+    P = np.zeros((n, n))
+    for block in (np.arange(8), free_idx):  # uncorrelated blocks
+        A = rng.normal(size=(block.size, block.size))
+        P[np.ix_(block, block)] = A @ A.T + np.eye(block.size)
+    H = rng.normal(size=(5, n))
+    R = np.diag(rng.uniform(0.2, 1.0, 5))
+    nu = rng.normal(size=5)
+    S = H @ P @ H.T + R
+    K = P @ H.T @ np.linalg.inv(S)
+    K[free == 0.0] = 0.0
+    IKH = np.eye(n) - K @ H
+    expected = IKH @ P @ IKH.T + K @ R @ K.T
+    H_f, R_f = consider(P, H, R, free)
+    S_f, HP_f = innovation_covariance(P, H_f, R_f)
+    np.testing.assert_allclose(S_f, S, rtol=1e-10)
+    P_work = P.copy()
+    dx = joseph_update(P_work, H_f, R_f, nu, S_f, HP_f)
+    np.testing.assert_allclose(dx, K @ nu, atol=1e-12)
+    f, c = free_idx, np.arange(8)
+    np.testing.assert_allclose(P_work[np.ix_(f, f)], expected[np.ix_(f, f)], rtol=1e-9)
+    np.testing.assert_array_equal(P_work[:8, :8], P[:8, :8])
+    np.testing.assert_allclose(expected[:8, :8], P[:8, :8], rtol=1e-12)
+    np.testing.assert_allclose(P_work[np.ix_(c, f)], 0.0, atol=1e-12)
+    H_c = H * (1.0 - free)
+    schmidt_cross = -P @ H_c.T @ K.T
+    np.testing.assert_allclose(expected[np.ix_(c, f)], schmidt_cross[np.ix_(c, f)], atol=1e-10)
+    assert normalized_innovation_squared(nu, S_f) == pytest.approx(nu @ np.linalg.solve(S, nu))
 
 
 def test_inject_applies_the_correction_form_errors():

@@ -308,10 +308,12 @@ def consider(P: np.ndarray, H: np.ndarray, R: np.ndarray, free: np.ndarray):
     The other ("considered") states keep their estimate and covariance: their part of the
     measurement, H_c = H diag(1 - free), is folded into the noise, R_f = R + H_c P H_c^T,
     and H_f = H diag(free). With no covariance between the free and the considered states
-    this is the Schmidt-Kalman update exactly (Schmidt 1966; Simon, *Optimal State
-    Estimation*, section 7.5): S and the free states' gain and covariance are the optimal
-    update's, and the considered states' gain is zero; the cross covariance then stays
-    zero, as no update of this kind creates it.
+    S, the free states' gain and their covariance are those of the Schmidt-Kalman update
+    (Schmidt 1966; Simon, *Optimal State Estimation*, section 7.5), and the considered
+    states' gain is zero. The cross covariance the Schmidt update would leave,
+    -P_cc H_c^T K_f^T, is dropped: the considered states' error is taken as white from
+    one measurement to the next, which holds while they are held by a far better sensor
+    (the DVL's velocity against the water's).
     """
     m, n = H.shape
     H_f = H * free

@@ -292,8 +292,9 @@ def fuse(g0: int, g1: int, e_prev: int, queue: MeasurementQueue, imu: ImuSamples
             if scale != 1.0:
                 R_c = R_c * scale
                 residual = residual / scale
-            if (map_within[a] > 0.0 and lock_aid >= 0
-                    and q_t[j] - gate_state[lock_aid, LAST_ACCEPTED] <= map_within[a]):  # fmt: skip
+            lock_age = q_t[j] - gate_state[lock_aid, LAST_ACCEPTED] if lock_aid >= 0 else np.inf
+            mapping = map_within[a] > 0.0 and lock_age <= map_within[a]
+            if mapping:
                 # bottom lock holds the navigation: the water's turbulence, which the
                 # current states cannot follow, must not move it
                 H_c, R_c = consider(P, H_c, R_c, water_states)
@@ -312,7 +313,7 @@ def fuse(g0: int, g1: int, e_prev: int, queue: MeasurementQueue, imu: ImuSamples
                 scale_count[a] += 1
                 step = max(scale_step[a], 2.0 / (scale_count[a] + 4.0))
                 noise_scale[a] = noise_scale_step(scale, nis, q_dof[j], step, share)
-            if imu_step > 0.0:
+            if imu_step > 0.0 and not mapping:  # a mapping update does not judge the INS
                 imu_scale[0] = noise_scale_step(imu_scale[0], nis, q_dof[j], imu_step,
                                                 1.0 - share)  # fmt: skip
                 for i in range(IMU_NOISE.start, IMU_NOISE.stop):
