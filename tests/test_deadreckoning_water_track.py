@@ -1,5 +1,6 @@
-"""dvl-ahrs across a bottom-lock gap on the ADCP's water track, the current measured
-before the gap held (navfusion.backends.dvl_ahrs.inputs.water_track)."""
+"""dvl-ahrs across a bottom-lock gap at constant depth on the ADCP's water track: the
+current profile measured before the gap carries it (navfusion.backends.dvl_ahrs.inputs
+.water_track)."""
 
 import numpy as np
 import pandas as pd
@@ -72,7 +73,8 @@ def test_the_water_track_carries_the_gap_and_its_sigma_covers_the_error(missions
     assert m["events"]["water_track_s"] == pytest.approx(GAP[1] - GAP[0], abs=3.0)
     adcp = m["streams"]["adcp"]
     assert adcp["rows"] == adcp["used"] + sum(adcp["refused"].values()) + adcp["outside_span"]
-    assert adcp["refused"]["not_selected"] == len(with_adcp.get("adcp")) // 4  # bin 3 of 0..3
+    # every bin of both heads serves the profile: at 100 m none is above the surface
+    assert adcp["used"] == len(with_adcp.get("adcp")) and not adcp["refused"]
 
 
 def test_the_water_track_can_be_switched_off(missions):

@@ -30,19 +30,22 @@ class DvlInput(FrozenModel):
 
 
 class WaterTrackInput(FrozenModel):
-    """ADCP water track across bottom-lock gaps (inputs.water_track): the near bins' water
-    velocity relative to the vehicle, with the current the bottom-locked ensembles before
-    the gap measured (``current_window`` of them averaged) held across it. Its error is
-    ``current_sigma`` [m/s] at the gap's start and grows as a random walk of
-    ``current_random_walk`` [m/s/sqrt(h)] (a sheared or tidal current moves away from it).
-    Before the first bottom lock (a descent from the surface) the current is unknown: taken
-    as zero with ``unknown_current_sigma`` [m/s]."""
+    """ADCP water-profile track across bottom-lock gaps (inputs.water_track, profile): the
+    current over ground in depth layers of ``layer_thickness`` [m], measured by every bin
+    in bottom lock and chained into new layers by the bins across a gap. ``bin_sigma``
+    [m/s] is one bin's velocity error per axis where mission.toml has no ``[adcp] sigma``;
+    ``current_sigma`` [m/s] the error a layer measured in bottom lock keeps however many
+    ensembles measured it; ``current_random_walk`` [m/s/sqrt(h)] how fast a layer's current
+    moves; ``shear_sigma`` [1/s] the vertical shear allowed when the nearest known layer
+    stands in for the vehicle's; ``unknown_current_sigma`` [m/s] the current's error
+    before anything measured it (taken as zero)."""
 
     enabled: bool = True
-    near_bins: Annotated[int, Field(ge=1)] = 3
-    current_window: Annotated[int, Field(ge=1)] = 30
+    layer_thickness: Positive = 1.0
+    bin_sigma: Positive = 0.05
     current_sigma: NonNegative = 0.05
     current_random_walk: NonNegative = 0.2
+    shear_sigma: NonNegative = 0.01
     unknown_current_sigma: NonNegative = 0.5
 
 

@@ -1,5 +1,5 @@
 """The dead reckoning's velocity inputs: the logged attitude, the DVL's bottom track and,
-across bottom-lock gaps, the ADCP's water track.
+across bottom-lock gaps, the ADCP's water-profile track (profile).
 
 Velocity over ground in NED is the bottom-track velocity rotated by the attitude the
 vehicle logged (PD0 heading/pitch/roll, else the navlog's): v_n = C_bn(roll, pitch, yaw) v_b
@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from navfusion.aiding.vehicle_model import near_bin_water
 from navfusion.backends.dvl_ahrs.config import DvlAhrsConfig
+from navfusion.backends.dvl_ahrs.profile import NEAREST, PROFILE, UNKNOWN, profile_track
 from navfusion.errors import MissionError
 from navfusion.io import Mission
 from navfusion.rotation import euler_to_dcm_rows
@@ -119,30 +119,46 @@ def bottom_lock(dvl, status, att, cfg, t0, t_end, accounts):
 @dataclass
 class WaterTrack:
     """Water-track pings across bottom-lock gaps: times, NED velocities over ground, the
-    time the current they carry was measured (the last bottom-locked ensemble's, or the
-    start where none was) with its one-sigma then, and the ADCP's median ensemble
-    interval."""
+    start of the gap each lies in (the last bottom-locked ensemble before it, or the run's
+    start), the one-sigma per axis of each velocity's error from the current profile
+    (profile.profile_track), the ADCP's median ensemble interval, and what the profile
+    did: ensembles on the profile, on the nearest known layer and on an unknown current,
+    and the layers chained into it across gaps."""
 
     t: np.ndarray
     v_n: np.ndarray
     t_current: np.ndarray
     sigma_current: np.ndarray
     dt: float
+    counts: dict
+
+
+def vehicle_depth(mission, t: np.ndarray) -> np.ndarray:
+    """The vehicle's depth [m] at t, interpolated from the depth stream (else the navlog's
+    depth); zeros without either (the profile then hangs from the vehicle)."""
+    source = depth_source(mission)
+    if source is not None:
+        d = source[1][["t", "depth"]].dropna()
+        if len(d):
+            return np.interp(t, d["t"].to_numpy(float), d["depth"].to_numpy(float))
+    return np.zeros(t.shape)
 
 
 def water_track(mission, att, t_lock, v_lock_n, dt_ping, cfg, t0, t_end, accounts):
-    """Velocity over ground from the ADCP's water track where the DVL has no bottom lock.
+    """Velocity over ground from the ADCP's water profile where the DVL has no bottom lock.
 
-    The near bins (``near_bins`` each way, either head) give the water's velocity
-    relative to the vehicle, w_b; rotated by the logged attitude, w_n = C_bn w_b. Where a
-    bottom-track ping lies within an ensemble interval, the current over ground is
-    c_n = v_bt_n + w_n; elsewhere the vehicle moves over ground at v_n = c_hat - w_n, with
-    c_hat the mean c_n of the ``current_window`` locked ensembles before (water-track
-    dead reckoning with the current held: Groves section 6.5 on Doppler navigation,
-    referencing the water; the relative velocity nu_r = nu - nu_c of Fossen 2011 sec. 10.3).
-    Before any locked ensemble c_hat = 0 with ``unknown_current_sigma``. Returns None,
-    the adcp left not_fused, without an adcp stream, with the water track disabled or
-    where no ensemble lies outside bottom lock; else counts the adcp rows.
+    Every resolved bin of either head gives the water's velocity relative to the vehicle,
+    w_b, rotated by the logged attitude to w_n = C_bn w_b, at the bin's depth
+    d = d_vehicle + s r cos(roll) cos(pitch) (r the bin's range along the transducer's
+    axis, s = +1 down, -1 up; d_vehicle from the depth stream), in layer floor(d / h),
+    h = ``layer_thickness``. An ensemble within a bottom-track ping interval measures the
+    current over ground c_n = v_bt_n + w_n in its layers; across a gap the layers already
+    known give v_n = c_n - w_n, and the gap's bins extend the profile to new layers
+    (water-profile navigation: Stanway 2010; Medagoda et al. 2016; the recursion and its
+    sigmas in navfusion.backends.dvl_ahrs.profile). Bins above the surface (d < 0) are
+    refused ``above_surface``. Returns None, the adcp left not_fused, without an adcp
+    stream, with the water track disabled, with fewer than two ensembles or where no
+    ensemble lies outside bottom lock; else counts the adcp rows.
     """
     wt = cfg.water_track
     adcp = mission.get("adcp")
@@ -150,52 +166,70 @@ def water_track(mission, att, t_lock, v_lock_n, dt_ping, cfg, t0, t_end, account
         return None
     t_rows = adcp["t"].to_numpy(float)
     inside = (t_rows >= t0) & (t_rows <= t_end)
-    near = inside & (adcp["bin"].to_numpy() < wt.near_bins)
-    water = near_bin_water(adcp[inside], wt.near_bins)
-    counts = water["rows"].to_numpy()
-    t_e = water.index.to_numpy(float)
-    ok = att.covered(t_e, cfg.attitude.max_gap)
-    t_e, w_b = t_e[ok], water[["vx", "vy", "vz"]].to_numpy(float)[ok]
+    w_b = adcp[list(VELOCITY)].to_numpy(float)
+    valid = inside & np.isfinite(w_b).all(axis=1)
+    covered = valid & att.covered(t_rows, cfg.attitude.max_gap)
+    roll, pitch, yaw = att.at(t_rows[covered])
+    down = np.where(adcp["direction"].to_numpy()[covered] == "down", 1.0, -1.0)
+    d_bin = vehicle_depth(mission, t_rows[covered]) + down * adcp["range"].to_numpy(float)[
+        covered] * np.cos(roll) * np.cos(pitch)  # fmt: skip
+    wet = d_bin >= 0.0
+    rows = np.flatnonzero(covered)[wet]
+    t_r = t_rows[rows]
+    order = np.argsort(t_r, kind="stable")
+    rows, t_r = rows[order], t_r[order]
+    t_e, first = np.unique(t_r, return_index=True)
     if t_e.size < 2:  # no ensemble interval: the adcp stays not_fused
         return None
     dt = float(np.median(np.diff(t_e)))
-    w_n = np.einsum("nij,nj->ni", euler_to_dcm_rows(*att.at(t_e)), w_b)
+    C_bn = euler_to_dcm_rows(roll[wet][order], pitch[wet][order], yaw[wet][order])
+    w_n = np.einsum("nij,nj->ni", C_bn, w_b[rows])
     locked = np.zeros(t_e.size, bool)
+    v_bt = np.zeros((t_e.size, 3))
     if t_lock.size:
         k = np.searchsorted(t_lock, t_e)
         gap_before = np.abs(t_e - t_lock[np.clip(k - 1, 0, t_lock.size - 1)])
         gap_after = np.abs(t_lock[np.clip(k, 0, t_lock.size - 1)] - t_e)
         locked = np.minimum(gap_before, gap_after) <= max(dt, JOIN_FACTOR * dt_ping)
         v_bt = np.column_stack([np.interp(t_e, t_lock, v_lock_n[:, c]) for c in range(3)])
-        current = v_bt[locked] + w_n[locked]
-    else:
-        current = np.zeros((0, 3))
-    cumulative = np.vstack([np.zeros(3), np.cumsum(current, axis=0)])
-    m = np.cumsum(locked) - locked  # locked ensembles strictly before each one
-    first = np.maximum(m - wt.current_window, 0)
-    c_hat = (cumulative[m] - cumulative[first]) / np.maximum(m - first, 1)[:, None]
-    known = m > 0
-    t_current = np.where(known, t_e[locked][np.maximum(m - 1, 0)] if locked.any() else t0, t0)
-    sigma = np.where(known, wt.current_sigma, wt.unknown_current_sigma)
     use = ~locked
     if not use.any():  # bottom lock throughout: nothing for the water track to carry
         return None
+    h = wt.layer_thickness
+    layer = np.floor(d_bin[wet][order] / h).astype(np.int64)
+    layer -= layer.min()
+    sigma_bin = mission.settings.adcp.sigma or wt.bin_sigma
+    v_n, sigma, kind, chained = profile_track(
+        t_e, np.r_[first, t_r.size].astype(np.int64), layer, w_n, locked, v_bt,
+        int(layer.max()) + 1, mission.settings.dvl.sigma**2, sigma_bin**2,
+        (wt.current_random_walk / 60.0) ** 2, wt.current_sigma**2, wt.shear_sigma**2, h,
+        wt.unknown_current_sigma**2,
+    )  # fmt: skip
+    last = np.maximum.accumulate(np.where(locked, np.arange(t_e.size), -1))
+    t_current = np.where(last >= 0, t_e[np.maximum(last, 0)], t0)
     acc = accounts["adcp"]
     acc.outside_span = int((~inside).sum())
-    acc.refuse("not_selected", int((inside & ~near).sum()))
-    acc.refuse("missing_value", int(near.sum() - counts.sum()))
-    acc.refuse("no_attitude", int(counts[~ok].sum()))
-    acc.used = int(counts[ok].sum())
-    return WaterTrack(t_e[use], (c_hat - w_n)[use], t_current[use], sigma[use], dt)
+    acc.refuse("missing_value", int((inside & ~valid).sum()))
+    acc.refuse("no_attitude", int((valid & ~covered).sum()))
+    acc.refuse("above_surface", int((~wet).sum()))
+    acc.used = int(rows.size)
+    counts = {
+        "profile": int((kind == PROFILE).sum()),
+        "nearest_layer": int((kind == NEAREST).sum()),
+        "unknown_current": int((kind[use] == UNKNOWN).sum()),
+        "layers_chained": int(chained.sum()),
+    }
+    return WaterTrack(t_e[use], v_n[use], t_current[use], sigma[use], dt, counts)
 
 
 @dataclass
 class Pings:
     """The velocity pings the dead reckoning integrates, in time order: bottom track and,
     across bottom-lock gaps, water track. ``joined`` marks a ping whose velocity runs
-    linearly into its successor's; ``water`` the water-track pings, which carry the current
-    measured at ``t_current`` with one-sigma ``sigma_current`` (NaN and 0 for bottom
-    track); ``dt_ping`` is the DVL's median ping interval."""
+    linearly into its successor's; ``water`` the water-track pings, which lie in the gap
+    that began at ``t_current`` and carry a current error of one-sigma ``sigma_current``
+    (NaN and 0 for bottom track); ``dt_ping`` is the DVL's median ping interval and
+    ``profile`` WaterTrack.counts (empty without a water track)."""
 
     t: np.ndarray
     v_n: np.ndarray
@@ -204,6 +238,7 @@ class Pings:
     t_current: np.ndarray
     sigma_current: np.ndarray
     dt_ping: float
+    profile: dict
 
 
 def velocity_pings(mission, dvl, status, att, cfg, t0, t_end, accounts) -> Pings:
@@ -214,7 +249,7 @@ def velocity_pings(mission, dvl, status, att, cfg, t0, t_end, accounts) -> Pings
     water = water_track(mission, att, t_lock, v_lock_n, dt_ping, cfg, t0, t_end, accounts)
     if water is None:
         return Pings(t_lock, v_lock_n, joined, np.zeros(n, bool), np.full(n, np.nan),
-                     np.zeros(n), dt_ping)  # fmt: skip
+                     np.zeros(n), dt_ping, {})  # fmt: skip
     # each ping joins its successor within JOIN_FACTOR of its own instrument's interval
     order = np.argsort(np.r_[t_lock, water.t], kind="stable")
     is_water = np.r_[np.zeros(n, bool), np.ones(water.t.size, bool)][order]
@@ -224,5 +259,5 @@ def velocity_pings(mission, dvl, status, att, cfg, t0, t_end, accounts) -> Pings
         t, np.vstack([v_lock_n, water.v_n])[order],
         np.r_[np.diff(t) <= JOIN_FACTOR * interval, False], is_water,
         np.r_[np.full(n, np.nan), water.t_current][order],
-        np.r_[np.zeros(n), water.sigma_current][order], dt_ping,
+        np.r_[np.zeros(n), water.sigma_current][order], dt_ping, water.counts,
     )  # fmt: skip

@@ -123,28 +123,39 @@ def process_noise(D, moving, gap_var, grid, dt_ping, cfg, sigma_dvl):
     return Q
 
 
-def current_variance(age, sigma0, walk):
-    """Position variance [m^2] per horizontal axis after ``age`` s on a held current whose
-    error starts at sigma0 [m/s] and walks at ``walk`` [m/s/sqrt(s)]: the integral of a
-    constant plus a random-walk velocity error, sigma0^2 age^2 + walk^2 age^3 / 3."""
-    return sigma0**2 * age**2 + walk**2 * age**3 / 3.0
-
-
-def held_current_growth(grid, pings, random_walk):
+def current_growth(grid, pings):
     """Which steps ride on a water-track ping, and the horizontal position variance [m^2]
-    the held current's error (current_variance) adds over each.
+    the current's error adds over each.
 
-    ``pings`` is inputs.Pings; ``random_walk`` the current's [m/s/sqrt(h)]. Returns the
-    (S - 1,) mask and per-step variance of the steps (grid[i-1], grid[i]].
+    A water-track ping's velocity error from the current, of one-sigma sigma_j
+    (profile.profile_track), is correlated from ping to ping (the pings share the profile's
+    layers), so across a gap the position error's sigma is bounded by the integral of the
+    sigmas, S(t) = sum_j sigma_j dt_j from the gap's start (Minkowski's inequality:
+    std(sum e_j) <= sum std(e_j)); a step (a, b] adds S(b)^2 - S(a)^2.
+
+    Parameters
+    ----------
+    grid : (S,) float
+        The grid times [s].
+    pings : inputs.Pings
+        The velocity pings.
+
+    Returns
+    -------
+    on_water : (S - 1,) bool
+        The steps (grid[i-1], grid[i]] on a water-track ping.
+    variance : (S - 1,) float
+        Their position variance growth per horizontal axis [m^2] (0 elsewhere).
     """
     on_water = np.zeros(grid.size - 1, bool)
     if not pings.water.any():
         return on_water, np.zeros(grid.size - 1)
-    j = np.searchsorted(pings.t, grid[:-1], side="right") - 1
-    on_water = (j >= 0) & pings.water[np.maximum(j, 0)]
-    ref = pings.t_current[np.maximum(j, 0)]
-    sigma0 = pings.sigma_current[np.maximum(j, 0)]
-    walk = random_walk / 60.0  # m/s/sqrt(s)
-    var_b = current_variance(grid[1:] - ref, sigma0, walk)
-    var_a = current_variance(grid[:-1] - ref, sigma0, walk)
-    return on_water, np.where(on_water, var_b - var_a, 0.0)
+    j = np.maximum(np.searchsorted(pings.t, grid[:-1], side="right") - 1, 0)
+    on_water = (np.searchsorted(pings.t, grid[:-1], side="right") > 0) & pings.water[j]
+    step = np.where(on_water, pings.sigma_current[j] * np.diff(grid), 0.0)
+    ref = np.where(on_water, pings.t_current[j], np.nan)
+    new = on_water & ~np.r_[False, on_water[:-1] & (ref[1:] == ref[:-1])]
+    total = np.cumsum(step)
+    base = (total - step)[new][np.maximum(np.cumsum(new) - 1, 0)]  # S before each gap
+    s_b = total - base
+    return on_water, np.where(on_water, s_b**2 - (s_b - step) ** 2, 0.0)

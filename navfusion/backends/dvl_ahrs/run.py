@@ -27,7 +27,7 @@ from navfusion.backends.dvl_ahrs.measurements import aid_sources, measurement_qu
 from navfusion.backends.dvl_ahrs.model import (
     N_STATES,
     STATES,
-    held_current_growth,
+    current_growth,
     process_noise,
     propagate,
     steps,
@@ -220,8 +220,7 @@ def process_dvl_ahrs(
     D, moving, gap_var, v_at = steps(grid, pings.t, pings.v_n, pings.joined, t0,
                                      cfg.dvl.hold_time, cfg.dvl.hold_acceleration_sigma,
                                      np.asarray(cfg.dvl.coast_speed_sigma, float))  # fmt: skip
-    on_water, current_var = held_current_growth(grid, pings,
-                                                cfg.water_track.current_random_walk)  # fmt: skip
+    on_water, current_var = current_growth(grid, pings)
     gap_var[1:, :2] += current_var[:, None]
     Q = process_noise(D, moving, gap_var, grid, pings.dt_ping, cfg, settings.dvl.sigma)
 
@@ -250,6 +249,7 @@ def process_dvl_ahrs(
         "dead_reckoned_s": round(float(moving.sum()), 3),
         "water_track_s": round(float(moving[1:][on_water].sum()), 3),
         "coasting_s": round(float(t_end - t0 - moving.sum()), 3),
+        "water_profile": pings.profile,
     }
     estimates = {
         "dvl_scale": float(X_out[-1, 3]),
