@@ -22,7 +22,11 @@ WinRiver files' vendor blocks; the REMUS 600's own aided navigation, block 0x200
    spanning a gap in the file), with the first half's calibration, and the number of
    jumps of its navigation (position resets from its acoustic or GPS fixes) in each; and
    the transducer depth against the depth in the vehicle's own log
-   (``benchmarks/remus.py``'s ``vehicle_log``, message 1141) at the nearest ensemble.
+   (``benchmarks/remus.py``'s ``vehicle_log``, message 1141) at the nearest ensemble;
+6. for the REMUS, the dvl-ahrs filter (``navfusion.process``, the ADCP's water profile
+   across bottom-lock gaps) against the vehicle's own navigation over each stretch of more
+   than 60 s without bottom lock: how much the horizontal difference and the solution's
+   sigma grow across it (``no_lock_drift``).
 
 Run: ``python benchmarks/real_data.py`` (prints a table, a few seconds).
 """
@@ -34,6 +38,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pymap3d
 
 from navfusion.calibration import (
     aligned_tracks,
@@ -45,6 +50,7 @@ from navfusion.calibration import (
 )
 from navfusion.importers import import_pd0
 from navfusion.io.pd0 import gnss_fixes, magnetic_variation, read_pd0
+from navfusion.pipeline import process
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 GPS_FILES = ("RiverPro_test01.PD0", "winriver02_transect.PD0", "winriver02.PD0")
@@ -135,6 +141,39 @@ def remus_depth_check(streams: dict, log) -> tuple[int, float, float]:
     return len(at), float(np.max(np.abs(difference))), span
 
 
+def no_lock_drift(mission, min_duration: float = 60.0) -> list[tuple]:
+    """Per stretch of more than ``min_duration`` s of DVL rows without bottom lock: (its
+    duration [s], the growth of the horizontal difference between the dvl-ahrs solution and
+    the navlog across it [m], the growth of the solution's horizontal sigma,
+    sqrt(sigma_end^2 - sigma_start^2) per axis, as the larger [m], and the navlog's position
+    jumps > 5 m inside it). Each end is the solution row and the navlog row nearest in time."""
+    dvl, nav = mission.get("dvl"), mission.get("navlog")
+    no_lock = ~np.isfinite(dvl[["vx", "vy", "vz"]].to_numpy(float)).any(axis=1)
+    t = dvl["t"].to_numpy(float)
+    k = np.flatnonzero(no_lock)
+    runs = [r for r in np.split(k, np.flatnonzero(np.diff(k) > 1) + 1) if r.size]
+    sol = process(mission, filter="dvl-ahrs").solution
+    datum = mission.settings.datum
+    n, e, _ = pymap3d.geodetic2ned(nav["lat"].to_numpy(), nav["lon"].to_numpy(), 0.0,
+                                   datum.lat, datum.lon, 0.0)  # fmt: skip
+    ne_nav, t_nav, t_sol = np.c_[n, e], nav["t"].to_numpy(float), sol["t"].to_numpy(float)
+    ne_sol = sol[["north", "east"]].to_numpy()
+    sig = sol[["sigma_north", "sigma_east"]].to_numpy()
+    out = []
+    for r in runs:
+        a, b = t[r[0]], t[r[-1]]
+        if b - a <= min_duration:
+            continue
+        i = [int(np.argmin(np.abs(t_sol - x))) for x in (a, b)]
+        j = [int(np.argmin(np.abs(t_nav - x))) for x in (a, b)]
+        diff = ne_sol[i] - ne_nav[j]
+        growth = float(np.hypot(*(diff[1] - diff[0])))
+        sigma = float(np.sqrt(np.max(sig[i[1]] ** 2 - sig[i[0]] ** 2)))
+        jumps = int((np.hypot(*np.diff(ne_nav[j[0] : j[1] + 1], axis=0).T) > 5.0).sum())
+        out.append((float(b - a), growth, sigma, jumps))
+    return out
+
+
 def _vehicle_log(path: Path):
     """benchmarks/remus.py's reader of the REMUS CSV log (one reader for both benchmarks)."""
     spec = importlib.util.spec_from_file_location(
@@ -213,7 +252,8 @@ def main() -> int:
                 )
     remus = DATA / "ooi-mi-dataset" / "remus600" / "adcp.adc"
     if remus.is_file():
-        streams = import_pd0(remus).mission.streams
+        mission = import_pd0(remus).mission
+        streams = mission.streams
         r = evaluate(streams, "navlog")
         clock = estimate_clock_offset(streams["dvl"], streams["navlog"])
         print(
@@ -234,6 +274,12 @@ def main() -> int:
             f"depth span {span:.2f} m): largest difference {largest:.2f} m, {verdict} "
             f"{DEPTH_TOLERANCE_M} m"
         )
+        for duration, growth, sigma, jumps in no_lock_drift(mission):
+            print(
+                f"  dvl-ahrs across {duration:.0f} s without bottom lock (ADCP water profile): "
+                f"difference to its navigation grows {growth:.1f} m, the sigma {sigma:.1f} m "
+                f"({jumps} navigation jumps > 5 m)"
+            )
     return 0
 
 
