@@ -173,3 +173,21 @@ def test_without_bins_in_known_layers_the_nearest_layer_stands_in():
     adcp = sol.metrics["streams"]["adcp"]
     assert adcp["refused"]["missing_value"] == 59 * 10  # 59 silent ensembles of 10 bins
     assert adcp["rows"] == adcp["used"] + adcp["refused"]["missing_value"]
+
+
+def test_bins_above_the_surface_and_impossible_ranges_are_refused(descent):
+    """The vehicle 45.5 m shallower (4.5 m before the descent): the up-looking bins above
+    the surface are refused above_surface, a negative range out_of_range."""
+    streams = dict(descent.streams)
+    streams["depth"] = streams["depth"].assign(depth=streams["depth"]["depth"] - 45.5)
+    adcp = streams["adcp"].copy()
+    adcp.loc[adcp.index[:7], "range"] = -1.0
+    streams["adcp"] = adcp
+    sol = process_dvl_ahrs(Mission(descent.settings, streams), "dvl-ahrs")
+    up = adcp[(adcp["direction"] == "up") & (adcp["range"] >= 0)]
+    tilt = np.cos(np.radians(ROLL)) * np.cos(np.radians(PITCH))
+    above = int((depth(up["t"].to_numpy()) - 45.5 - up["range"].to_numpy() * tilt < 0).sum())
+    account = sol.metrics["streams"]["adcp"]
+    assert above > 1000
+    assert account["refused"] == {"above_surface": above, "out_of_range": 7}
+    assert account["used"] == len(adcp) - above - 7

@@ -41,7 +41,7 @@ class WaterTrackInput(FrozenModel):
     before anything measured it (taken as zero)."""
 
     enabled: bool = True
-    layer_thickness: Positive = 1.0
+    layer_thickness: Annotated[float, Field(ge=0.1)] = 1.0  # m
     bin_sigma: Positive = 0.05
     current_sigma: NonNegative = 0.05
     current_random_walk: NonNegative = 0.2

@@ -20,6 +20,7 @@ from navfusion.errors import MissionError
 from navfusion.io import Mission
 from navfusion.rotation import euler_to_dcm_rows
 
+MAX_BIN_RANGE = 1000.0  # m; an ADCP bin farther (or a range not >= 0) is refused out_of_range
 JOIN_FACTOR = 1.5  # consecutive valid pings closer than this x the median ping interval are joined
 ATTITUDE = ("roll", "pitch", "yaw")
 VELOCITY = ("vx", "vy", "vz")
@@ -156,9 +157,10 @@ def water_track(mission, att, t_lock, v_lock_n, dt_ping, cfg, t0, t_end, account
     known give v_n = c_n - w_n, and the gap's bins extend the profile to new layers
     (water-profile navigation: Stanway 2010; Medagoda et al. 2016; the recursion and its
     sigmas in navfusion.backends.dvl_ahrs.profile). Bins above the surface (d < 0) are
-    refused ``above_surface``. Returns None, the adcp left not_fused, without an adcp
-    stream, with the water track disabled, with fewer than two ensembles or where no
-    ensemble lies outside bottom lock; else counts the adcp rows.
+    refused ``above_surface``, a range not within [0, MAX_BIN_RANGE] ``out_of_range``.
+    Returns None, the adcp left not_fused, without an adcp stream, with the water track
+    disabled, with fewer than two ensembles or where no ensemble lies outside bottom lock;
+    else counts the adcp rows.
     """
     wt = cfg.water_track
     adcp = mission.get("adcp")
@@ -167,12 +169,15 @@ def water_track(mission, att, t_lock, v_lock_n, dt_ping, cfg, t0, t_end, account
     t_rows = adcp["t"].to_numpy(float)
     inside = (t_rows >= t0) & (t_rows <= t_end)
     w_b = adcp[list(VELOCITY)].to_numpy(float)
-    valid = inside & np.isfinite(w_b).all(axis=1)
+    resolved = inside & np.isfinite(w_b).all(axis=1)
+    r = adcp["range"].to_numpy(float)
+    with np.errstate(invalid="ignore"):
+        valid = resolved & (r >= 0.0) & (r <= MAX_BIN_RANGE)
     covered = valid & att.covered(t_rows, cfg.attitude.max_gap)
     roll, pitch, yaw = att.at(t_rows[covered])
     down = np.where(adcp["direction"].to_numpy()[covered] == "down", 1.0, -1.0)
-    d_bin = vehicle_depth(mission, t_rows[covered]) + down * adcp["range"].to_numpy(float)[
-        covered] * np.cos(roll) * np.cos(pitch)  # fmt: skip
+    tilt = np.cos(roll) * np.cos(pitch)
+    d_bin = vehicle_depth(mission, t_rows[covered]) + down * r[covered] * tilt
     wet = d_bin >= 0.0
     rows = np.flatnonzero(covered)[wet]
     t_r = t_rows[rows]
@@ -209,7 +214,8 @@ def water_track(mission, att, t_lock, v_lock_n, dt_ping, cfg, t0, t_end, account
     t_current = np.where(last >= 0, t_e[np.maximum(last, 0)], t0)
     acc = accounts["adcp"]
     acc.outside_span = int((~inside).sum())
-    acc.refuse("missing_value", int((inside & ~valid).sum()))
+    acc.refuse("missing_value", int((inside & ~resolved).sum()))
+    acc.refuse("out_of_range", int((resolved & ~valid).sum()))
     acc.refuse("no_attitude", int((valid & ~covered).sum()))
     acc.refuse("above_surface", int((~wet).sum()))
     acc.used = int(rows.size)
