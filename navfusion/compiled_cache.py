@@ -31,7 +31,7 @@ CACHE_SUFFIXES = (".nbi", ".nbc")
 # compass of mems-dvl-compass for the attitude aid).
 WARM_PASSES = {
     "ins-dvl": "dvl-survey",
-    "dvl-ahrs": "dvl-survey",
+    "dvl-ahrs": "tamar-runs",  # its ensembles before the first lock run the water profile
     "ins-dvl-usbl": "mems-dvl-compass",
     "ins-usbl": "usbl-survey",
     "ins-depth": "midwater-dvl-loss",
