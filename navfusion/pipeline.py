@@ -43,6 +43,7 @@ from navfusion.solution import (
     state_sigmas,
 )
 from navfusion.states import grid_args, vehicle_current
+from navfusion.verdicts import NOISE_RAISED
 
 CURRENTS_COLUMNS = ["t", "method", "current_n", "current_e", "current_d"]
 # coarse heading search (_coarse_heading): the window judged, the refusals that trigger it,
@@ -150,6 +151,8 @@ def process(
                               else load_mission(mission_or_path))  # fmt: skip
     with threadpool_limits(limits=1, user_api="blas"), _each_message_once():
         solution = _process(mission, filter, smooth, rate_hz, progress, debug, threads)
+        solution = _from_learned_scales(solution, mission, filter, smooth, rate_hz, progress,
+                                        debug, threads)  # fmt: skip
     config = None if not isinstance(filter, FilterConfig) and is_dvl_ahrs(filter) else filter
     return finish_solution(solution, mission, config)
 
@@ -355,6 +358,56 @@ def _without_model(mission, config, metrics, factor, smooth, rate_hz, progress, 
         ),
     }
     return solution
+
+
+def _from_learned_scales(solution: Solution, mission: Mission, filter, smooth, rate_hz,
+                         progress, debug, threads) -> Solution:  # fmt: skip
+    """The run again from the noise scales the first pass learnt, where the mission's
+    figures were too small for its data.
+
+    The online scales (filter.loop.fuse) start at the stated figures and take a few
+    minutes of samples to reach what the data say: a mission whose sigmas are all three
+    times too small is overconfident over those minutes (3-sigma coverage 0.5-0.6 in the
+    first five on benchmarks/robustness.py's imu1-noise3 point, 0.91 over the run), and
+    the errors made then stay. Where a sensor's or the IMU's median factor reached
+    verdicts.NOISE_RAISED, the whole run is repeated with every stated sigma times its
+    factor (``sigma_scale``, the IMU's ``noise_scale``) as the start, online adaptation on
+    (it may still raise them, never lower them). The model's aids (MODEL_AIDS) keep their
+    sigmas: a model the first pass refused is refused again. The ADCP's factor also holds
+    the water's turbulence, which the current states cannot follow (2.7 on tamar-runs with
+    its sigma right), so it does not call for a repeat by itself. metrics.json's
+    ``adaptation`` stays relative to the stated figures (first factor times second), and
+    ``learned_scales`` says what was done.
+    """
+    if not isinstance(filter, FilterConfig) and is_dvl_ahrs(filter):
+        return solution
+    adaptation = solution.metrics["adaptation"]
+    factors = {stream: entry["sigma_factor_median"] for stream, entry in adaptation.items()
+               if stream != "imu" and stream not in MODEL_AIDS}  # fmt: skip
+    imu_factor = adaptation.get("imu", {}).get("noise_factor_median", 1.0)
+    judged = [imu_factor, *(f for stream, f in factors.items() if stream != "adcp")]
+    if max(judged) < NOISE_RAISED:
+        return solution
+    config = filter if isinstance(filter, FilterConfig) else load_filter(filter)
+    for stream, factor in factors.items():
+        aid = getattr(config.aiding, stream, None)
+        if aid is not None:
+            config = config.with_aid(stream, sigma_scale=aid.sigma_scale * factor)
+    noise_scale = config.imu.noise_scale * imu_factor
+    config = config.model_copy(update={"imu": config.imu.model_copy(
+        update={"noise_scale": noise_scale})})  # fmt: skip
+    again = _process(mission, config, smooth, rate_hz, progress, debug, threads)
+    start = {**factors, "imu": imu_factor}
+    for stream, entry in again.metrics["adaptation"].items():
+        first = start.get(stream, 1.0)
+        for key in entry:
+            entry[key] = round(entry[key] * first, 3)
+    again.metrics["learned_scales"] = {
+        "threshold": NOISE_RAISED,
+        "start_factors": {k: round(v, 3) for k, v in start.items()},
+        "first_pass_run_time_s": solution.metrics["run_time_s"],
+    }
+    return again
 
 
 def _adaptation(inn: pd.DataFrame, q_scale_e: np.ndarray) -> dict:

@@ -238,8 +238,9 @@ def verdicts(metrics: dict, innovations: pd.DataFrame | None = None,
 def _filter_verdicts(metrics: dict, sigmas: dict) -> list[dict]:
     """What the filter itself found wrong: the sigmas it raised online (metrics.json
     ``adaptation``, filter.loop.fuse), a smoothed track departing from the forward one
-    (``consistency``), a vehicle model refused (``model_integrity``) and a declared heading
-    replaced (``initialization.heading_search``)."""
+    (``consistency``), a vehicle model refused (``model_integrity``), a declared heading
+    replaced (``initialization.heading_search``) and a run repeated from the noise scales
+    its first pass learnt (``learned_scales``)."""
     out = []
     for stream, entry in metrics.get("adaptation", {}).items():
         if stream == "imu":
@@ -263,6 +264,16 @@ def _filter_verdicts(metrics: dict, sigmas: dict) -> list[dict]:
                  f"{entry.get('sigma_factor_max', factor):.2g}x)")  # fmt: skip
         out.append({"stream": stream, "problem": "noise_raised", "factor": factor,
                     "text": text})  # fmt: skip
+    learned = metrics.get("learned_scales")
+    if learned is not None:
+        factors = ", ".join(f"{k} {v:.2g}x" for k, v in learned["start_factors"].items()
+                            if v >= learned["threshold"])  # fmt: skip
+        out.append({
+            "stream": "filter", "problem": "learned_scales", "factors": learned["start_factors"],
+            "text": f"the stated figures are too small for these data ({factors}): the whole "
+            "run was repeated starting from the noise its first pass learnt, so that its "
+            "start is not overconfident",
+        })  # fmt: skip
     streams = metrics.get("streams", {})
     for stream, count in metrics.get("events", {}).get("softened", {}).items():
         used = streams.get(stream, {}).get("used", 0)

@@ -277,3 +277,57 @@ def test_a_launch_heading_5_deg_off_a_half_degree_sigma_is_widened_and_corrected
     kept = process(Mission(s.model_copy(update={"initial": honest}), locked_mission.streams,
                            None), filter="ins-dvl-usbl")  # fmt: skip
     assert "heading_search" not in kept.metrics["initialization"]
+
+
+def _coverage3(sol, mission) -> float:
+    """Share of output epochs whose horizontal error lies within 3 sigma on both axes."""
+    from navfusion import metrics
+
+    truth_n = metrics.truth_ned(mission.get("truth"), metrics.mission_datum(mission))
+    s = sol.solution
+    ref = metrics.interpolate_to(s["t"].to_numpy(), truth_n, ["north", "east"])
+    err = np.abs(s[["north", "east"]].to_numpy() - ref)
+    return float(np.all(err <= 3.0 * s[["sigma_north", "sigma_east"]].to_numpy(), axis=1).mean())
+
+
+def test_understated_sigmas_are_learnt_and_the_run_repeated_from_them(tactical_locked_mission):
+    """Every aid's noise 3x what mission.toml states: the first pass's online scales reach
+    about 3 (the truth's ratio, by construction), and the run repeated from them is
+    consistent from its start (3-sigma coverage >= 0.95, where the single pass, which
+    starts at the stated figures, is overconfident until its scales have grown), with
+    metrics.json's factors still relative to the stated figures."""
+    from navfusion.pipeline import _process
+
+    truth_sigmas = {"depth": 0.05, "dvl": 0.02, "usbl": 3.0}
+    mission = _restated(tactical_locked_mission, np.random.default_rng(5), **{
+        f"{k}_sigma": v for k, v in truth_sigmas.items()})  # fmt: skip
+    s = mission.settings
+    stated = s.model_copy(update={
+        "depth": s.depth.model_copy(update={"sigma": s.depth.sigma / 3.0}),
+        "dvl": s.dvl.model_copy(update={"sigma": s.dvl.sigma / 3.0}),
+    })  # fmt: skip
+    streams = dict(mission.streams)
+    streams["usbl"] = streams["usbl"].assign(sigma_h=truth_sigmas["usbl"] / 3.0)
+    understated = Mission(stated, streams, None)
+    sol = process(understated, filter="ins-dvl-usbl")
+    learned = sol.metrics["learned_scales"]["start_factors"]
+    for stream in truth_sigmas:
+        assert 2.0 <= learned[stream] <= 4.5, stream
+        assert 2.0 <= sol.metrics["adaptation"][stream]["sigma_factor_median"] <= 4.5, stream
+    single = _process(understated, "ins-dvl-usbl", False, None, False, False, None)
+    assert "learned_scales" not in single.metrics
+    assert _coverage3(sol, understated) >= 0.95
+    assert _coverage3(sol, understated) > _coverage3(single, understated)
+    # with the sigmas stated right nothing is repeated
+    right = process(mission, filter="ins-dvl-usbl")
+    assert "learned_scales" not in right.metrics
+
+
+def test_a_repeated_run_is_said_in_plain_words():
+    from navfusion.verdicts import verdicts
+
+    metrics = {"streams": {}, "learned_scales": {
+        "threshold": 1.5, "start_factors": {"dvl": 3.0, "depth": 1.2, "imu": 2.2}}}  # fmt: skip
+    (said,) = [v for v in verdicts(metrics) if v["problem"] == "learned_scales"]
+    assert "dvl 3x" in said["text"] and "imu 2.2x" in said["text"]
+    assert "depth" not in said["text"] and "repeated" in said["text"]
