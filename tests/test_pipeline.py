@@ -316,7 +316,7 @@ def test_reacquisition_after_outliers_and_missing_imu_rows():
     assert north_end - truth_north == pytest.approx(60.0, abs=3.0)
 
 
-def test_initialization_from_streams_and_current_states(tmp_path):
+def test_initialization_from_streams_and_unobserved_current_states(tmp_path):
     mission = synthetic_mission(duration=40.0, rate=50.0, initial=False, seed=5)
     attitude = mission.get("truth")[["t", "roll", "pitch", "yaw"]].iloc[::50].reset_index(drop=True)
     mission.streams["attitude"] = attitude
@@ -337,13 +337,11 @@ def test_initialization_from_streams_and_current_states(tmp_path):
         "outside_span": before,
     }
     assert np.allclose(np.diff(sol.solution["t"]), 0.5)
-    assert {"current_n", "sigma_current_d"} <= set(sol.solution.columns)
-    assert sol.currents is not None and set(sol.currents["method"]) == {"filter"}
+    # nothing in this mission observes the declared current (no adcp stream, no model
+    # aid): its states are dropped (filter.mission_fit), and no current is reported
+    assert "current_n" not in sol.solution.columns and sol.currents is None
     out = sol.write(tmp_path / "out")
-    currents = pd.read_csv(out / "currents.csv")
-    assert list(currents.columns) == ["t", "method", "current_n", "current_e", "current_d"]
-    # unobserved current states relax to their prior, never collapse
-    assert sol.solution["sigma_current_n"].iloc[-1] == pytest.approx(0.2, rel=0.05)
+    assert not (out / "currents.csv").exists()
     err = _horizontal_error(sol.solution, mission.get("truth"))
     assert err[-1] < 3.0
 
