@@ -155,12 +155,15 @@ def test_process_prints_recoveries_and_verdicts_and_strict_exits_3(mission_dir, 
     metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
     assert metrics["streams"]["usbl"]["refused"]["duplicate"] == 5
     dvl = {v["problem"]: v for v in metrics["verdicts"] if v["stream"] == "dvl"}
-    # gated, and where accepted either overconfident or its sigma raised online (how
-    # much of the excess the online scales take up, the DVL's or the IMU's as the
-    # innovations' memory blames, decides which): said either way
-    assert "lost_rows" in dvl and {"nis_high", "noise_raised"} & set(dvl)
+    # gated, overconfident or its sigma raised online (how much of the excess the online
+    # scales take up, the DVL's or the IMU's as the innovations' memory blames, decides
+    # which): said either way, and the run repeated from the learnt scales, said too
+    assert {"lost_rows", "nis_high", "noise_raised"} & set(dvl)
     raised = [v for v in metrics["verdicts"] if v["problem"] == "noise_raised"]
     assert {v["stream"] for v in raised} & {"dvl", "imu"}
+    assert "the whole run was repeated" in result.output
+    start = metrics["learned_scales"]["start_factors"]
+    assert max(start["dvl"], start["imu"]) >= 1.5 and start["dvl"] > 1.0
     assert metrics["sigmas"]["dvl"] == {"used": 0.0003, "unit": "m/s", "stated": 0.0003,
                                         "key": "[dvl] sigma"}  # fmt: skip
     strict = invoke("process", copy, "--out", tmp_path / "o", "--filter", FILTER, "--strict")

@@ -48,7 +48,8 @@ def test_verdicts_are_recomputed_for_a_run_written_without_them(processed, tmp_p
     (old / "metrics.json").write_text(json.dumps(metrics))
     (old / "manifest.json").unlink()  # as written before run ids
     page = build_report(old, out_html=tmp_path / "r.html").read_text()
-    assert "dvl: lost" in page and "no run id" in page
+    assert "dvl: innovations" in page and "no run id" in page
+    assert "the whole run was repeated" in page  # the learned_scales verdict, recomputed
 
 
 def test_a_stale_output_of_another_run_is_refused(processed, tmp_path):
