@@ -55,11 +55,17 @@ class Attitude:
 
 
 def attitude_source(mission: Mission) -> Attitude:
-    """The attitude stream, else the navlog's roll, pitch and yaw."""
+    """The attitude stream, its yaw turned by mission.toml [heading] declination and offset
+    (true = logged + declination + offset, as the inertial filters' attitude aid reads
+    it), else the navlog's roll, pitch and yaw (the vehicle's own navigation: true)."""
     for name in ("attitude", "navlog"):
         frame = mission.get(name)
         if frame is not None and len(frame):
-            return Attitude(frame, name)
+            att = Attitude(frame, name)
+            if name == "attitude":
+                h = mission.settings.heading
+                att.yaw = att.yaw + np.radians(h.declination + h.offset)
+            return att
     raise MissionError(
         mission.path or "mission", "the dvl-ahrs filter needs an attitude or a navlog stream"
     )

@@ -188,6 +188,9 @@ def process_dvl_ahrs(
     started = time.perf_counter()
     interval = output_interval(rate_hz)
     cfg = load_dvl_ahrs(config)
+    if "sigma" in mission.settings.heading.model_fields_set:  # the mission's figure wins
+        attitude = cfg.attitude.model_copy(update={"sigma_heading": mission.settings.heading.sigma})
+        cfg = cfg.model_copy(update={"attitude": attitude})
     where = mission.path or "mission"
     dvl = mission.get("dvl")
     if dvl is None or len(dvl) == 0:
