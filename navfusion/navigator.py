@@ -14,7 +14,8 @@ forward solution.
 What needs the whole mission is off: the coarse heading search, ``fit_to_mission``
 (pass a configuration already fitted), the aids derived from a vehicle model
 (model_velocity, wvam, observer: refused), restarts after an IMU clock gap (a gap
-raises MissionError), the smoother and the model-integrity rerun; the filter starts
+raises MissionError), the smoother, the model-integrity rerun and the repeat from the
+learnt noise scales (pipeline._from_learned_scales); the filter starts
 from mission.toml [initial] and the current's correlation time reads no navlog.
 """
 
