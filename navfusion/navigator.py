@@ -38,6 +38,7 @@ from navfusion.filter.gating import Gate, StreamAccount
 from navfusion.filter.health import GAP_INTERVALS, CovarianceMonitor
 from navfusion.filter.initialization import from_initial
 from navfusion.filter.loop import USED
+from navfusion.filter.mission_fit import without_unobserved_water
 from navfusion.filter.noise import ProcessModel
 from navfusion.io import Mission
 from navfusion.io.mission import MISSING_TEXT, check_table
@@ -155,7 +156,8 @@ class Navigator:
         A catalogue name, a TOML path or a parsed filter, as ``navfusion.process`` takes.
         No aid derived from the vehicle model (model_velocity, wvam, observer), and no
         ``dvl-ahrs``. Its current profile is used as given (``fit_to_mission`` needs
-        the mission).
+        the mission), and its current states and adcp aid are dropped where mission.toml
+        has no [adcp] table (``without_unobserved_water``).
     settings : MissionSettings, dict or path
         What mission.toml holds (its path, its folder or its tables as a dict); it
         must have an [initial] table, the state the filter starts from.
@@ -194,8 +196,11 @@ class Navigator:
         for name, value in (("delay", delay), ("step", step)):
             if not (isinstance(value, int | float) and np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a number of seconds >= 0, not {value!r}")
-        self.config = _config(filter)
         self.settings = _settings(settings)
+        # ins-dvl's water states are for an ADCP: without one declared they would be
+        # observed by nothing, and cost every propagation
+        adcp_declared = "adcp" in self.settings.model_fields_set
+        self.config = without_unobserved_water(_config(filter), adcp_declared)
         if self.settings.initial is None:
             raise MissionError("mission.toml", "the Navigator starts from mission.toml "
                                "[initial] (lat, lon, depth, yaw ...): add it",

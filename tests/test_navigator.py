@@ -291,3 +291,19 @@ def test_an_imu_clock_gap_is_an_error_not_a_restart(mission, config):
     nav.imu(0.60, [0.0, 0.0, 0.0], [0.0, 0.0, -9.8])  # the refused sample left no trace
     assert nav.accounting()["imu"] == {"rows": 61, "used": 61, "refused": {},
                                        "outside_span": 0, "pending": 0}  # fmt: skip
+
+
+def test_the_water_states_are_kept_only_where_mission_toml_declares_an_adcp(mission):
+    """ins-dvl carries current and profile states for an ADCP; a Navigator, which cannot
+    see the mission's streams, keeps them only where mission.toml has an [adcp] table, as
+    the batch keeps them only with an adcp stream (filter.mission_fit)."""
+    s = mission.settings
+    assert "adcp" not in s.model_fields_set
+    plain = navfusion.Navigator("ins-dvl", s)
+    batch = fit_to_mission(load_filter("ins-dvl"), mission)
+    assert not batch.layout().has_current and batch.aiding.adcp is None
+    assert plain.config.aiding.adcp is None and not plain.config.layout().has_current
+    declared = type(s).model_validate({**s.model_dump(exclude_unset=True),
+                                       "adcp": s.adcp.model_dump()})  # fmt: skip
+    with_adcp = navfusion.Navigator("ins-dvl", declared)
+    assert with_adcp.config.aiding.adcp is not None and with_adcp.config.layout().has_current

@@ -47,13 +47,28 @@ def _adcp_reach(mission, config: FilterConfig) -> tuple[float, float]:
 WATER_AIDS = ("model_velocity", "wvam", "observer")
 
 
-def _without_unobserved_water(config: FilterConfig, mission) -> FilterConfig:
+def without_unobserved_water(config: FilterConfig, adcp_logged: bool) -> FilterConfig:
     """``config`` without its current states (and its adcp aid) when nothing would observe
-    them: no model-based current aid and no adcp stream to map the water."""
+    them: no model-based current aid, and no ADCP (``adcp_logged`` False) to map the water.
+
+    Parameters
+    ----------
+    config : FilterConfig
+        The filter.
+    adcp_logged : bool
+        Whether the mission logs an ADCP (fit_to_mission: an adcp stream with rows; the
+        Navigator: an [adcp] table in mission.toml).
+
+    Returns
+    -------
+    FilterConfig
+        ``config`` itself, or a copy without ``states.current``, ``states.current_profile``
+        and ``aiding.adcp``.
+    """
     aiding = config.aiding
     if any(getattr(aiding, name) is not None for name in WATER_AIDS):
         return config
-    if aiding.adcp is not None and mission.get("adcp") is not None and len(mission.get("adcp")):
+    if aiding.adcp is not None and adcp_logged:
         return config
     states = config.states.model_copy(update={"current": None, "current_profile": None})
     aiding = aiding.model_copy(update={"adcp": None})
@@ -63,7 +78,7 @@ def _without_unobserved_water(config: FilterConfig, mission) -> FilterConfig:
 def fit_to_mission(config: FilterConfig, mission) -> FilterConfig:
     """``config`` with its current profile cut to the layers the mission can touch
     (unchanged without a profile or without a logged vehicle depth), without current
-    states nothing would observe (_without_unobserved_water), and without the
+    states nothing would observe (without_unobserved_water), and without the
     heading-bias state when the mission has no attitude stream for it to bias (it would
     be observed by nothing)."""
     if config.states.heading_bias is not None and (
@@ -71,7 +86,8 @@ def fit_to_mission(config: FilterConfig, mission) -> FilterConfig:
     ):
         states = config.states.model_copy(update={"heading_bias": None})
         config = config.model_copy(update={"states": states})
-    config = _without_unobserved_water(config, mission)
+    adcp = mission.get("adcp")
+    config = without_unobserved_water(config, adcp is not None and len(adcp) > 0)
     profile = config.states.current_profile
     depths = _vehicle_depths(mission) if profile is not None else None
     if depths is None:
