@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from navfusion.aiding import REGISTRY
 from navfusion.filter.config import FilterConfig
 
 DEPTH_MARGIN = 10.0  # m: the filter's depth may differ from the logged depth by this much
@@ -43,10 +44,6 @@ def _adcp_reach(mission, config: FilterConfig) -> tuple[float, float]:
     return reach["up"], reach["down"]
 
 
-# the aids that observe the current states; the ADCP only where the mission logs one
-WATER_AIDS = ("model_velocity", "wvam", "observer")
-
-
 def without_unobserved_water(config: FilterConfig, adcp_logged: bool) -> FilterConfig:
     """``config`` without its current states (and its adcp aid) when nothing would observe
     them: no model-based current aid, and no ADCP (``adcp_logged`` False) to map the water.
@@ -66,7 +63,7 @@ def without_unobserved_water(config: FilterConfig, adcp_logged: bool) -> FilterC
         and ``aiding.adcp``.
     """
     aiding = config.aiding
-    if any(getattr(aiding, name) is not None for name in WATER_AIDS):
+    if any(REGISTRY[name].derived_from for name in aiding.enabled):  # the model's aids
         return config
     if aiding.adcp is not None and adcp_logged:
         return config

@@ -150,8 +150,9 @@ def current_growth(grid, pings):
     on_water = np.zeros(grid.size - 1, bool)
     if not pings.water.any():
         return on_water, np.zeros(grid.size - 1)
-    j = np.maximum(np.searchsorted(pings.t, grid[:-1], side="right") - 1, 0)
-    on_water = (np.searchsorted(pings.t, grid[:-1], side="right") > 0) & pings.water[j]
+    after = np.searchsorted(pings.t, grid[:-1], side="right")  # pings at or before each step
+    j = np.maximum(after - 1, 0)
+    on_water = (after > 0) & pings.water[j]
     step = np.where(on_water, pings.sigma_current[j] * np.diff(grid), 0.0)
     ref = np.where(on_water, pings.t_current[j], np.nan)
     new = on_water & ~np.r_[False, on_water[:-1] & (ref[1:] == ref[:-1])]
